@@ -1,0 +1,56 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tools import diagnose_april as da
+
+
+def test_rank_correlation_by_hand():
+    assert da.rank_correlation(np.array([1.0, 2.0, 3.0]), np.array([10.0, 20.0, 30.0])) == 1.0
+    assert da.rank_correlation(np.array([1.0, 2.0, 3.0]), np.array([3.0, 2.0, 1.0])) == -1.0
+    # ranks (1, 2, 3, 4) vs (2, 1, 4, 3): rho = 1 - 6 * 4 / (4 * 15) = 0.6
+    assert da.rank_correlation(np.arange(4.0), np.array([1.0, 0.0, 3.0, 2.0])) == pytest.approx(0.6)
+    assert math.isnan(da.rank_correlation(np.ones(4), np.arange(4.0)))
+    with pytest.raises(ValueError, match=r"\(k,\) arrays"):
+        da.rank_correlation(np.arange(3.0), np.arange(4.0))
+
+
+def test_oracle_acquisition_wins_exactly_when_a_better_candidate_was_seen():
+    from swarm.learners.harness import learn
+
+    lrn = da.InstrumentedAPRIL(oracle_acquisition=True, popsize=4, generations=2, min_change=0.0)
+    res = learn("maze", lrn, "oracle", 6, seed=12)
+    seen_better = {}
+    for q, share in zip(lrn.generation_query_, lrn.share_better_, strict=True):
+        seen_better[q] = seen_better.get(q, False) or share > 0
+    # query 1 compares two random policies; every later challenger is the best candidate the
+    # search saw, so the oracle teacher prefers it exactly when one beat the current best
+    assert sorted(seen_better) == list(range(1, 6))
+    for q, better in seen_better.items():
+        assert (res.verdicts[q] == "a") == better
+    row = da.diagnose_run("maze", "oracle-acquisition", seed=12, queries=2, params={"popsize": 4})
+    assert 0.0 <= row["share_better"] <= 1.0
+
+
+def test_ppl_arm_acquisition_is_the_model():
+    lrn = da.InstrumentedAPRIL(active=False, popsize=4, generations=2)
+    from swarm.learners.harness import learn
+
+    learn("maze", lrn, "oracle", 3, seed=13)
+    # PPL's acquisition is <w, phi>: the two correlations are the same numbers
+    np.testing.assert_array_equal(lrn.rho_acquisition_, lrn.rho_model_)
+    assert len(lrn.share_better_) == 2 * 2  # two self-training queries x two generations
+
+
+def test_ceiling_fits_and_rejects_bad_input():
+    row = da.ceiling("maze", "occupancy", seeds=(12,), bases=2, group=6)
+    assert row["d"] == 48 and row["groups"] == 2
+    # fitted by regression on the truth, the training sets are ranked better than chance
+    assert row["rho_train"] > 0
+    with pytest.raises(ValueError, match="descriptor must be one of"):
+        da.ceiling("maze", "pixels")
+    with pytest.raises(ValueError, match="unknown arm"):
+        da.diagnose_run("maze", "magic", seed=0)
