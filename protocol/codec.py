@@ -1,4 +1,5 @@
-"""msgpack codec for the v1 messages: `encode`, a strict `decode`, and Demonstration conversion.
+"""msgpack codec for the v1 messages and the batch extension: `encode`, a strict `decode`, and
+Demonstration conversion.
 
 `decode` is the receiving boundary: whatever bytes arrive, it returns a validated message of an
 expected kind or raises a `protocol.errors.ProtocolError` subclass, never anything else:
@@ -15,6 +16,10 @@ expected kind or raises a `protocol.errors.ProtocolError` subclass, never anythi
 
 When several problems coexist the first in this order wins: size, msgpack, map, version, kind,
 non-finite, the rest.
+
+The batches (`QueryBatch`, `AnswerBatch`, `docs/protocol.md` 5.6) nest complete v1 messages,
+each with its own ``kind`` and ``v``; a problem inside one names its place, e.g.
+``QueryBatch.queries[1].a: DemonstrationMsg.tracks[0][2][1] must be finite``.
 
 Every field is required on the wire except those with a default in `protocol.messages`
 (``summary``, ``query_id`` of Gossip, ``true_utility`` and ``extra`` of Status); ``v`` is
@@ -40,7 +45,18 @@ from protocol.errors import (
     WrongKind,
     WrongVersion,
 )
-from protocol.messages import MESSAGE_TYPES, SCHEMA_VERSION, DemonstrationMsg, Message
+from protocol.messages import (
+    MESSAGE_TYPES,
+    SCHEMA_VERSION,
+    Answer,
+    AnswerBatch,
+    DemonstrationMsg,
+    Gossip,
+    Message,
+    Query,
+    QueryBatch,
+    Status,
+)
 
 __all__ = ["MAX_PAYLOAD_BYTES", "decode", "demo_to_msg", "encode", "kind_of", "msg_to_demo"]
 
@@ -59,17 +75,21 @@ def kind_of(cls: type) -> str:
         raise TypeError(f"expected a message class from protocol.messages, got {cls!r}") from None
 
 
-class _NotADemonstration(
+class _NotExpected(
     msgspec.Struct, tag_field="kind", tag="\x00none", frozen=True, forbid_unknown_fields=True
 ):
-    """Union partner that makes ``kind`` required in nested demonstrations (never valid)."""
+    """Union partner that makes ``kind`` required in nested messages (never valid)."""
 
 
-def _mirror(cls: type, nested: Any) -> type:
-    """A decoding twin of ``cls`` whose ``v`` is required and nested demos are tag-checked."""
+def _mirror(cls: type, nested: dict[Any, Any]) -> type:
+    """A decoding twin of ``cls`` whose ``v`` is required and nested messages are tag-checked.
+
+    ``nested`` maps a public field type (``DemonstrationMsg``, ``list[Query]``, ...) to the type
+    its mirror decodes instead.
+    """
     fields: list[tuple[Any, ...]] = []
     for f in msgspec.structs.fields(cls):
-        tp = nested if f.type is DemonstrationMsg else f.type
+        tp = nested.get(f.type, f.type)
         if f.name == "v":
             fields.append(("v", int))
         elif f.default_factory is not msgspec.NODEFAULT:
@@ -90,17 +110,32 @@ def _mirror(cls: type, nested: Any) -> type:
     )
 
 
-_WIRE_DEMO: Final = _mirror(DemonstrationMsg, None)
-_NESTED_DEMO: Final = Union[_WIRE_DEMO, _NotADemonstration]  # noqa: UP007 (a runtime value)
-_WIRE: Final[dict[type, type]] = {
-    cls: (_WIRE_DEMO if cls is DemonstrationMsg else _mirror(cls, _NESTED_DEMO))
-    for cls in MESSAGE_TYPES
-}
+def _tag_checked(wire: type) -> Any:
+    """``wire`` as a nested field type whose ``kind`` is required and checked."""
+    return Union[wire, _NotExpected]  # noqa: UP007 (a runtime value)
+
+
+_WIRE: Final[dict[type, type]] = {DemonstrationMsg: _mirror(DemonstrationMsg, {})}
+_WIRE_DEMO: Final = _WIRE[DemonstrationMsg]
+for _cls in (Query, Answer, Gossip, Status):
+    _WIRE[_cls] = _mirror(_cls, {DemonstrationMsg: _tag_checked(_WIRE_DEMO)})
+_WIRE[QueryBatch] = _mirror(QueryBatch, {list[Query]: list[_tag_checked(_WIRE[Query])]})
+_WIRE[AnswerBatch] = _mirror(AnswerBatch, {list[Answer]: list[_tag_checked(_WIRE[Answer])]})
+if set(_WIRE) != set(MESSAGE_TYPES):  # a new message class needs its mirror here
+    raise RuntimeError(f"codec mirrors {sorted(c.__name__ for c in _WIRE)}, not MESSAGE_TYPES")
 _PUBLIC: Final[dict[type, type]] = {wire: cls for cls, wire in _WIRE.items()}
-_FIELD_NAMES: Final[dict[type, tuple[str, ...]]] = {
-    wire: wire.__struct_fields__ for wire in _WIRE.values()
+_NESTED_DEMOS: Final[dict[type, tuple[str, ...]]] = {
+    wire: tuple(f.name for f in msgspec.structs.fields(cls) if f.type is DemonstrationMsg)
+    for cls, wire in _WIRE.items()
 }
+"""The fields of each mirror that hold a nested demonstration."""
+_NESTED_LISTS: Final[dict[type, str]] = {
+    _WIRE[QueryBatch]: "queries",
+    _WIRE[AnswerBatch]: "answers",
+}
+"""The field of a batch mirror that holds nested messages."""
 _DECODER: Final = msgspec.msgpack.Decoder(Union[tuple(_WIRE.values())])  # noqa: UP007
+_asdict: Final = msgspec.structs.asdict
 _ENCODER: Final = msgspec.msgpack.Encoder()
 
 
@@ -180,21 +215,30 @@ def _kind_names(classes: tuple[type, ...]) -> tuple[str, ...]:
 
 def _to_public(wire: Any, path: str) -> Any:
     """Build the public struct of a decoded mirror (this runs the semantic validation)."""
-    cls = _PUBLIC[type(wire)]
-    kwargs = {}
-    for name in _FIELD_NAMES[type(wire)]:
-        value = getattr(wire, name)
-        if type(value) is _WIRE_DEMO:
-            value = _to_public(value, f"{path}.{name}")
-        elif type(value) is _NotADemonstration:
+    wire_type = type(wire)
+    cls = _PUBLIC[wire_type]
+    kwargs = _asdict(wire)  # not recursive: nested mirrors are converted below
+    for name in _NESTED_DEMOS.get(wire_type, ()):
+        value = kwargs[name]
+        if type(value) is _NotExpected:
             raise MalformedMessage(f"{path}.{name} must have kind 'demonstration'")
-        kwargs[name] = value
+        kwargs[name] = _to_public(value, f"{path}.{name}")
+    name = _NESTED_LISTS.get(wire_type)
+    if name is not None:
+        kwargs[name] = [_nested(item, f"{path}.{name}[{i}]") for i, item in enumerate(kwargs[name])]
     try:
         return cls(**kwargs)
     except ProtocolError as err:
         if path == cls.__name__:
             raise
         raise type(err)(f"{path}: {err}") from None
+
+
+def _nested(item: Any, path: str) -> Any:
+    """Public form of one message of a batch's list (tag-checked by the decoder's union)."""
+    if type(item) is _NotExpected:
+        raise MalformedMessage(f"{path} has the wrong kind")
+    return _to_public(item, path)
 
 
 def _diagnose(payload: Any, classes: tuple[type, ...], err: Exception) -> ProtocolError:
@@ -268,6 +312,11 @@ def demo_to_msg(demo: Demonstration) -> DemonstrationMsg:
 def msg_to_demo(msg: DemonstrationMsg, scenario: str) -> Demonstration:
     """In-memory Demonstration of a wire message (e.g. ``msg_to_demo(q.a, q.scenario)``).
 
+    The message was validated when it was built or decoded (rectangular tracks of finite
+    ``[x, y, heading]`` rows, a non-empty finite descriptor, ``dt > 0``, finite summary values),
+    which are the invariants `Demonstration.__post_init__` checks, so they are not checked a
+    second time here (a teacher converts two demonstrations per query).
+
     Args:
         msg: a validated DemonstrationMsg.
         scenario: the scenario name (carried by the enclosing Query).
@@ -278,11 +327,15 @@ def msg_to_demo(msg: DemonstrationMsg, scenario: str) -> Demonstration:
     """
     if not isinstance(msg, DemonstrationMsg):
         raise TypeError(f"expected a DemonstrationMsg, got {type(msg).__name__}")
-    return Demonstration(
+    demo = object.__new__(Demonstration)
+    demo.__dict__.update(
         scenario=scenario,
         policy=msg.policy,
         tracks=np.array(msg.tracks, dtype=np.float64),
         descriptor=np.array(msg.descriptor, dtype=np.float64),
-        dt=msg.dt,
-        summary=dict(msg.summary),
+        dt=float(msg.dt),
+        summary={k: float(v) for k, v in msg.summary.items()},
+        sensors=None,
+        actions=None,
     )
+    return demo

@@ -1,7 +1,9 @@
-"""Wire message schemas, protocol v1: frozen msgspec structs with a version and a kind.
+"""Wire message schemas, protocol v1 and its batch extension: frozen msgspec structs with a
+version and a kind.
 
 Every message is a msgpack map carrying ``v`` (the schema version, `SCHEMA_VERSION`) and ``kind``
-(the msgspec tag: ``"demonstration"``, ``"query"``, ``"answer"``, ``"gossip"``, ``"status"``).
+(the msgspec tag: ``"demonstration"``, ``"query"``, ``"answer"``, ``"gossip"``, ``"status"``, and
+the batch extension ``"query_batch"``, ``"answer_batch"``).
 Constructing a message validates it (``__post_init__``), so a node cannot build what a receiver
 would reject; `protocol.codec.decode` builds the same structs from received bytes and so applies
 the same rules, plus the structural ones (types, missing and unknown fields, ``kind``, ``v``).
@@ -15,7 +17,10 @@ Validation rules (`docs/protocol.md` is the normative text):
 - tracks are ``[robot][step] -> [x, y, heading]``: at least one robot, every robot the same
   number (>= 1) of rows, every row exactly 3 floats; descriptors are non-empty, and the two of a
   pair have the same length;
-- counts are integers >= 0; competence estimates are probabilities in [0, 1].
+- counts are integers >= 0; competence estimates are probabilities in [0, 1];
+- a batch (`QueryBatch`, `AnswerBatch`: an extension of DESIGN.md's v1, `docs/protocol.md`
+  section 5.6) holds 1 to `MAX_BATCH` complete v1 messages of one robot and one teacher (those of
+  the envelope), with distinct ``query_id`` s.
 
 Violations raise the matching `protocol.errors.ProtocolError` subclass. Lists are not copied:
 do not mutate a message's lists after constructing it.
@@ -40,15 +45,18 @@ __all__ = [
     "GOSSIP_VERDICTS",
     "IDENTIFIER_PATTERN",
     "LABEL_PATTERN",
+    "MAX_BATCH",
     "MESSAGE_TYPES",
     "SCHEMA_VERSION",
     "VERDICTS",
     "Answer",
+    "AnswerBatch",
     "DemonstrationMsg",
     "Gossip",
     "GossipVerdict",
     "Message",
     "Query",
+    "QueryBatch",
     "Status",
     "Verdict",
     "check_identifier",
@@ -70,6 +78,9 @@ Verdict = Literal["a", "b", "tie", "skip"]
 GossipVerdict = Literal["a", "b", "tie"]
 """A shared constraint's verdict: a skipped query carries no constraint, so no ``skip``."""
 
+MAX_BATCH: Final = 256
+"""Most queries in one `QueryBatch`, answers in one `AnswerBatch`."""
+
 VERDICTS: Final = ("a", "b", "tie", "skip")
 GOSSIP_VERDICTS: Final = ("a", "b", "tie")
 
@@ -84,9 +95,9 @@ def is_identifier(value: object) -> bool:
 
 def check_identifier(name: str, value: object) -> str:
     """Return ``value`` if it is an identifier, else raise `InvalidIdentifier` naming ``name``."""
-    if not is_identifier(value):
+    if not (isinstance(value, str) and _is_identifier(value)):  # is_identifier, inlined
         raise InvalidIdentifier(f"{name} must match {IDENTIFIER_PATTERN}, got {value!r}")
-    return value  # type: ignore[return-value]
+    return value
 
 
 def _check_label(name: str, value: object) -> None:
@@ -400,8 +411,79 @@ class Status(_Message, tag="status", **_CONFIG):
         _check_float_map("Status.extra", self.extra, _check_label)
 
 
-Message = DemonstrationMsg | Query | Answer | Gossip | Status
-"""Any v1 message."""
+def _check_batch(owner: str, items: object, cls: type, robot: str, teacher: str) -> None:
+    """Check a batch's list: 1 to `MAX_BATCH` ``cls`` messages between ``robot`` and
+    ``teacher`` with distinct ``query_id`` s."""
+    name = f"{owner}.{'queries' if cls is Query else 'answers'}"
+    if type(items) is not list or not 1 <= len(items) <= MAX_BATCH:
+        got = f"length {len(items)}" if type(items) is list else type(items).__name__
+        raise MalformedMessage(
+            f"{name} must be a list of 1 to {MAX_BATCH} {cls.__name__} messages, got {got}"
+        )
+    seen: set[str] = set()
+    for i, item in enumerate(items):
+        if type(item) is not cls:
+            raise MalformedMessage(
+                f"{name}[{i}] must be of type {cls.__name__}, got {type(item).__name__}"
+            )
+        if item.robot != robot or item.teacher != teacher:
+            raise MalformedMessage(
+                f"{name}[{i}] is between robot {item.robot!r} and teacher {item.teacher!r}; "
+                f"every {cls.__name__} of the batch must be between {robot!r} and {teacher!r}"
+            )
+        if item.query_id in seen:
+            raise MalformedMessage(f"{name}[{i}] repeats query_id {item.query_id!r}")
+        seen.add(item.query_id)
+
+
+class QueryBatch(_Message, tag="query_batch", **_CONFIG):
+    """Several queries of one robot to one teacher in one sample (batch extension).
+
+    Put under ``query/<teacher>/<robot>`` like a `Query`; the teacher answers with one
+    `AnswerBatch`. Each query is judged on its own (acceptance, duplicates, deadline).
+
+    Attributes:
+        robot: id of the asking robot; every query's ``robot``.
+        teacher: id of the teacher asked; every query's ``teacher``.
+        queries: 1 to `MAX_BATCH` complete v1 queries with distinct ``query_id`` s.
+    """
+
+    robot: str
+    teacher: str
+    queries: list[Query]
+
+    def __post_init__(self) -> None:
+        _check_version("QueryBatch", self.v)
+        check_identifier("QueryBatch.robot", self.robot)
+        check_identifier("QueryBatch.teacher", self.teacher)
+        _check_batch("QueryBatch", self.queries, Query, self.robot, self.teacher)
+
+
+class AnswerBatch(_Message, tag="answer_batch", **_CONFIG):
+    """A teacher's answers to several queries of one robot in one sample (batch extension).
+
+    Put under ``answer/<robot>/<teacher>`` like an `Answer`; the robot applies the acceptance
+    rules to each answer on its own.
+
+    Attributes:
+        robot: id of the robot that asked; every answer's ``robot``.
+        teacher: id of the answering teacher; every answer's ``teacher``.
+        answers: 1 to `MAX_BATCH` complete v1 answers with distinct ``query_id`` s.
+    """
+
+    robot: str
+    teacher: str
+    answers: list[Answer]
+
+    def __post_init__(self) -> None:
+        _check_version("AnswerBatch", self.v)
+        check_identifier("AnswerBatch.robot", self.robot)
+        check_identifier("AnswerBatch.teacher", self.teacher)
+        _check_batch("AnswerBatch", self.answers, Answer, self.robot, self.teacher)
+
+
+Message = DemonstrationMsg | Query | Answer | Gossip | Status | QueryBatch | AnswerBatch
+"""Any message (v1 and the batch extension)."""
 
 MESSAGE_TYPES: Final[tuple[type[_Message], ...]] = (
     DemonstrationMsg,
@@ -409,4 +491,6 @@ MESSAGE_TYPES: Final[tuple[type[_Message], ...]] = (
     Answer,
     Gossip,
     Status,
+    QueryBatch,
+    AnswerBatch,
 )

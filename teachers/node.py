@@ -5,7 +5,10 @@ A `TeacherNode` subscribes to ``query/<teacher>/*``, then declares its livelines
 subscription routed). The bus callback only enqueues ``(node, key, payload, arrival time)``; the
 node's loop (`TeacherNode.poll`, or a host stepping several nodes through a shared inbox) does
 the work: decode and validate, apply the acceptance rules of `docs/protocol.md` section 7, judge,
-and put one `Answer` on ``answer/<robot>/<teacher>``.
+and put one `Answer` on ``answer/<robot>/<teacher>``. A `QueryBatch` (the batch extension,
+`docs/protocol.md` 5.6) is answered in kind: its envelope passes rules 1-2 as a whole, each of
+its queries passes rules 3-5 on its own (a refused one is counted and left out), and the verdicts
+sent go back as one `AnswerBatch` (nothing is sent when none is).
 
 Acceptance rules applied here (anything else is rejected, counted per claimed robot, never
 answered):
@@ -44,7 +47,7 @@ from protocol.bus import Bus, Handle, drain
 from protocol.codec import decode, encode, msg_to_demo
 from protocol.demonstration import Demonstration
 from protocol.errors import ProtocolError
-from protocol.messages import Answer, Query
+from protocol.messages import Answer, AnswerBatch, Query, QueryBatch
 from teachers.base import Teacher, Verdict
 
 __all__ = [
@@ -175,7 +178,7 @@ class TeacherNode:
         if not self.own_inbox:
             raise ValueError("this node shares its inbox: the host that owns it calls handle()")
         return sum(
-            self.handle(key, payload, arrived) is not None
+            _n_answers(self.handle(key, payload, arrived))
             for _, key, payload, arrived in drain(self.inbox, timeout)
         )
 
@@ -189,16 +192,19 @@ class TeacherNode:
         except TeacherQuit:
             return
 
-    def handle(self, key: str, payload: bytes, arrived_at: float | None = None) -> Answer | None:
-        """Apply the acceptance rules to one received query; judge it and answer if accepted.
+    def handle(
+        self, key: str, payload: bytes, arrived_at: float | None = None
+    ) -> Answer | AnswerBatch | None:
+        """Apply the acceptance rules to one received sample; judge and answer what is accepted.
 
         Args:
             key: the concrete key it came on.
-            payload: the bytes.
+            payload: the bytes (a `Query` or a `QueryBatch`).
             arrived_at: Unix time of arrival [s] (default: now).
 
         Returns:
-            The answer sent, or None (rejected, duplicate or late).
+            The `Answer` (or, for a batch, the `AnswerBatch`) sent, or None (nothing sent:
+            rejected, duplicate or late).
 
         Raises:
             TeacherQuit: the teacher asked to stop.
@@ -212,13 +218,36 @@ class TeacherNode:
         try:
             if parsed.kind != "query" or parsed.fields["teacher"] != self.teacher_id:
                 raise ProtocolError(f"key {key!r} is not a query for teacher {self.teacher_id!r}")
-            q = decode(payload, Query)
-            if q.teacher != self.teacher_id:
-                raise ProtocolError(f"Query.teacher {q.teacher!r} is not {self.teacher_id!r}")
-            if q.robot != robot:
-                raise ProtocolError(f"Query.robot {q.robot!r} disagrees with the key's {robot!r}")
+            msg = decode(payload, (Query, QueryBatch))
+            what = type(msg).__name__
+            if msg.teacher != self.teacher_id:
+                raise ProtocolError(f"{what}.teacher {msg.teacher!r} is not {self.teacher_id!r}")
+            if msg.robot != robot:
+                raise ProtocolError(
+                    f"{what}.robot {msg.robot!r} disagrees with the key's {robot!r}"
+                )
             if parsed.fields["swarm"] != self.swarm_id:
                 raise ProtocolError(f"query of swarm {parsed.fields['swarm']!r}")
+        except ProtocolError as err:
+            return self._reject(robot, str(err))
+        if type(msg) is Query:
+            return self._answer_one(msg, now)
+        answers: list[Answer] = []
+        try:
+            for q in msg.queries:
+                answer = self._answer_one(q, now, publish=False)
+                if answer is not None:
+                    answers.append(answer)
+        finally:  # a teacher quitting mid-batch still sends the verdicts it gave
+            batch = None
+            if answers:
+                batch = AnswerBatch(robot=robot, teacher=self.teacher_id, answers=answers)
+                self.bus.publish(keys.answer(self.swarm_id, robot, self.teacher_id), encode(batch))
+        return batch
+
+    def _answer_one(self, q: Query, now: float, publish: bool = True) -> Answer | None:
+        """Rules 3-5 for one query of an accepted envelope; judge; count (and publish) it."""
+        try:
             if self.scenario is not None and q.scenario != self.scenario:
                 raise ProtocolError(
                     f"query of scenario {q.scenario!r}; this teacher judges {self.scenario!r}"
@@ -228,7 +257,7 @@ class TeacherNode:
             if now > q.sent_at + q.deadline_s:
                 raise ProtocolError(f"stale query {q.query_id!r}: its deadline has passed")
         except ProtocolError as err:
-            return self._reject(robot, str(err))
+            return self._reject(q.robot, str(err))
         self._remember(q.robot, q.query_id)
         verdict = self.judge(q)
         answered_at = self.clock()
@@ -242,7 +271,8 @@ class TeacherNode:
             verdict=verdict,
             answered_at=answered_at,
         )
-        self.bus.publish(keys.answer(self.swarm_id, q.robot, self.teacher_id), encode(answer))
+        if publish:
+            self.bus.publish(keys.answer(self.swarm_id, q.robot, self.teacher_id), encode(answer))
         self.answered += 1
         self.answered_by_robot[q.robot] = self.answered_by_robot.get(q.robot, 0) + 1
         return answer
@@ -303,7 +333,7 @@ class TeacherPool:
     def poll(self, timeout: float = 0.1) -> int:
         """Handle every queued query of every node (waiting up to ``timeout`` [s] for one)."""
         return sum(
-            node.handle(key, payload, arrived) is not None
+            _n_answers(node.handle(key, payload, arrived))
             for node, key, payload, arrived in drain(self.inbox, timeout)
         )
 
@@ -335,6 +365,13 @@ class TeacherPool:
     def answered(self) -> dict[str, int]:
         """Answers sent per teacher id."""
         return {t: n.answered for t, n in self.nodes.items()}
+
+
+def _n_answers(sent: Answer | AnswerBatch | None) -> int:
+    """How many answers `TeacherNode.handle` sent."""
+    if sent is None:
+        return 0
+    return len(sent.answers) if type(sent) is AnswerBatch else 1
 
 
 def describe_demonstration(demo: Demonstration, label: str) -> str:

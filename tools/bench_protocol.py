@@ -6,12 +6,19 @@ Three measurements (``python tools/bench_protocol.py --help``):
   this process, which also hosts the router; a `TeacherPool` with one teacher that answers ``a``
   at once in a second process), p50/p99, and in the same run the raw Zenoh put/subscribe
   ping-pong between the same two processes (the second process echoes ``bench/ping`` to
-  ``bench/pong`` from its callback). The round trip is measured from the query's ``sent_at`` to
-  the end of the robot loop iteration that committed the answer (SQLite included).
+  ``bench/pong`` from its callback), in alternating blocks of 50 after a warm-up of 50 each, so
+  that both see the same machine load. The round trip is measured from the query's ``sent_at``
+  (taken before the query is built) to the moment the robot loop has committed the answer to
+  SQLite and counted it (`StepReport.counted_at`); ``nodes_round_trip_to_step_end`` is the same
+  to the end of that loop iteration (which also sends the next query and writes the metrics
+  row), the definition used before.
 - ``throughput``: 100 robots in this process, 20 teachers in a second one, for a fixed time:
   answers per second, and the accounting ``sent = answered + reassigned + open at the end``
   (nothing lost). The robots use a trivial query source (`FixedPairBrain`: one pre-built pair of
-  one-robot, 2-row demonstrations, a few queries open per robot), not a learner.
+  one-robot, 2-row demonstrations, ``--max-open`` queries open per robot), not a learner. By
+  default the robots use the batch extension (`RobotHost(batch_queries=True)`: a robot's queries
+  of one loop iteration go to one teacher as one `QueryBatch`, answered as one `AnswerBatch`);
+  ``--no-batch`` sends one v1 message per query.
 - ``gossip``: an 8-robot APRIL swarm with simulated teachers on the in-memory bus, with and
   without gossip: queries per robot until its best policy meets the scenario's goal.
 
@@ -117,7 +124,9 @@ def _percentiles(samples: list[float]) -> dict[str, float]:
     }
 
 
-def _host(bus: Bus, n_robots: int, max_open: int, store: ArchiveStore) -> RobotHost:
+def _host(
+    bus: Bus, n_robots: int, max_open: int, store: ArchiveStore, batch: bool = False
+) -> RobotHost:
     nodes = [
         RobotNode(
             f"r{i}",
@@ -130,13 +139,19 @@ def _host(bus: Bus, n_robots: int, max_open: int, store: ArchiveStore) -> RobotH
     ]
     for n in nodes:
         n.incarnation = store.begin_incarnation(n.robot_id)
-    return RobotHost(bus, SWARM, nodes, store, gossip=False, status_period_s=1.0).start()
+    return RobotHost(
+        bus, SWARM, nodes, store, gossip=False, status_period_s=1.0, batch_queries=batch
+    ).start()
 
 
 def _absorb_alive(host: RobotHost) -> None:
     for what, _, key, payload, _ in drain(host.inbox, 0.02):
         if what == "alive":
             host._on_alive(key, payload)
+
+
+_LATENCY_BLOCK = 50
+"""Round trips per block; ping-pong and node blocks alternate."""
 
 
 def bench_latency(n: int = 500) -> dict[str, Any]:
@@ -149,36 +164,55 @@ def bench_latency(n: int = 500) -> dict[str, Any]:
     store = ArchiveStore(Path(tmp.name) / "archive.sqlite")
     host = None
     try:
-        # raw ping-pong
         got = threading.Event()
         router.subscribe("bench/pong", lambda k, p: got.set())
-        raw: list[float] = []
         payload = b"x" * 64
-        for i in range(n + 50):
-            got.clear()
-            t0 = time.perf_counter()
-            router.publish("bench/ping", payload)
-            if not got.wait(5.0):
-                raise RuntimeError("no pong")
-            if i >= 50:
+        raw: list[float] = []
+        rtt: list[float] = []
+        rtt_step: list[float] = []
+
+        def ping_pong(k: int) -> None:
+            for _ in range(k):
+                got.clear()
+                t0 = time.perf_counter()
+                router.publish("bench/ping", payload)
+                if not got.wait(5.0):
+                    raise RuntimeError("no pong")
                 raw.append(time.perf_counter() - t0)
+
+        def round_trips(k: int) -> None:
+            # the first answer of a block waited through the ping-pong block before: dropped
+            goal, first = len(rtt) + k, True
+            while len(rtt) < goal:
+                sent = {q: oq.sent_at for q, oq in node.open.items()}
+                report = host.step(0.5)
+                done = time.time()
+                for ev in report.accepted:
+                    if first:
+                        first = False
+                        continue
+                    rtt.append(report.counted_at - sent[ev.query_id])
+                    rtt_step.append(done - sent[ev.query_id])
+
         # through the nodes: one robot, one query open at a time
         host = _host(router, 1, 1, store)
         node = host.robots[0]
         while not host.live:
             _absorb_alive(host)
-        rtt: list[float] = []
-        while len(rtt) < n + 50:
-            sent = {q: oq.sent_at for q, oq in node.open.items()}
-            report = host.step(0.5)
-            done = time.time()
-            for ev in report.accepted:
-                rtt.append(done - sent[ev.query_id])
-        nodes = _percentiles(rtt[50:])
+        ping_pong(50)  # warm-up of both paths, not counted
+        round_trips(50)
+        del raw[:], rtt[:], rtt_step[:]
+        # alternating blocks, so that both paths see the same machine load
+        while len(raw) < n:
+            k = min(_LATENCY_BLOCK, n - len(raw))
+            ping_pong(k)
+            round_trips(k)
+        nodes = _percentiles(rtt)
         rawp = _percentiles(raw)
         return {
             "measurement": "latency",
             "nodes_round_trip": nodes,
+            "nodes_round_trip_to_step_end": _percentiles(rtt_step),
             "raw_ping_pong": rawp,
             "ratio_p50": nodes["p50_us"] / rawp["p50_us"],
         }
@@ -192,9 +226,17 @@ def bench_latency(n: int = 500) -> dict[str, Any]:
 
 
 def bench_throughput(
-    robots: int = 100, teachers: int = 20, seconds: float = 5.0, max_open: int = 4
+    robots: int = 100,
+    teachers: int = 20,
+    seconds: float = 5.0,
+    max_open: int = 4,
+    batch: bool = True,
 ) -> dict[str, Any]:
-    """Answers per second, robots in this process and teachers in another (module doc)."""
+    """Answers per second, robots in this process and teachers in another (module doc).
+
+    ``batch``: the robots send a step's queries to one teacher as one `QueryBatch` (the batch
+    extension; the teachers answer in `AnswerBatch` es); False: one v1 message per query.
+    """
     sys.setswitchinterval(0.0005)
     endpoint = free_endpoint()
     router = _zenoh(session_config(mode="router", listen=[endpoint]))
@@ -203,7 +245,7 @@ def bench_throughput(
     store = ArchiveStore(Path(tmp.name) / "archive.sqlite")
     host = None
     try:
-        host = _host(router, robots, max_open, store)
+        host = _host(router, robots, max_open, store, batch)
         end = time.monotonic() + 10
         while len(host.live) < teachers and time.monotonic() < end:
             _absorb_alive(host)
@@ -222,6 +264,7 @@ def bench_throughput(
             "robots": robots,
             "teachers": teachers,
             "max_open_per_robot": max_open,
+            "batch": batch,
             "seconds": elapsed,
             "answers_per_s": answered / elapsed,
             "sent": sent,
@@ -328,6 +371,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", type=int, default=100, help="throughput robots")
     p.add_argument("--teachers", type=int, default=20, help="throughput teachers")
     p.add_argument("--max-open", type=int, default=4, help="open queries per robot")
+    p.add_argument(
+        "--no-batch",
+        action="store_true",
+        help="throughput: one v1 message per query (no QueryBatch/AnswerBatch)",
+    )
     p.add_argument("--gossip-queries", type=int, default=30, help="gossip: queries per robot")
     p.add_argument("--gossip-seeds", type=int, default=2, help="gossip: number of seeds")
     args = p.parse_args(argv)
@@ -335,7 +383,9 @@ def main(argv: list[str] | None = None) -> int:
         if what == "latency":
             res = bench_latency(args.n)
         elif what == "throughput":
-            res = bench_throughput(args.robots, args.teachers, args.seconds, args.max_open)
+            res = bench_throughput(
+                args.robots, args.teachers, args.seconds, args.max_open, not args.no_batch
+            )
         elif what == "gossip":
             res = bench_gossip(queries=args.gossip_queries, seeds=tuple(range(args.gossip_seeds)))
         else:

@@ -4,8 +4,9 @@ One `RobotHost` per process hosts any number of `RobotNode` s on one bus and ste
 one loop (`RobotHost.step`). Zenoh callbacks run on their own threads: here they only put
 ``(what, node, key, payload, arrival time)`` on the host's inbox. The loop does the rest:
 
-1. drain the inbox; decode and validate every answer and gossip message and apply the
-   acceptance rules (`docs/protocol.md` section 7); count every rejection per claimed sender;
+1. drain the inbox; decode and validate every answer (or `AnswerBatch`) and gossip message and
+   apply the acceptance rules (`docs/protocol.md` section 7); count every rejection per claimed
+   sender;
 2. commit every accepted answer and gossiped constraint to the `ArchiveStore` (SQLite, WAL) in
    one transaction, and only then count it and tell the learner;
 3. gossip each new constraint (not skips) on ``gossip/<robot>``;
@@ -14,7 +15,9 @@ one loop (`RobotHost.step`). Zenoh callbacks run on their own threads: here they
 5. ask for new pairs (the learner's ``next_query``; this is where self-training runs) and send
    each to one live teacher: the learner's ``select_teacher(teachers, challenger, incumbent)``
    when it has one, else the live teacher this robot has the fewest open queries with (then the
-   fewest sent, then a per-robot rotation);
+   fewest sent, then a per-robot rotation); with ``batch_queries``, one robot's queries for one
+   teacher in one iteration go as one `QueryBatch` (`docs/protocol.md` 5.6); robots are visited
+   when they closed a query, when a teacher's token changed, and every `SCAN_PERIOD_S`;
 6. refresh each robot's `Status` reply (served by its ``status/<robot>`` queryable, which only
    returns the last bytes the loop prepared).
 
@@ -54,8 +57,17 @@ import numpy as np
 from protocol import keys
 from protocol.bus import Bus, Handle, drain
 from protocol.codec import decode, demo_to_msg, encode, msg_to_demo
-from protocol.errors import ProtocolError
-from protocol.messages import Answer, DemonstrationMsg, Gossip, Query, Status
+from protocol.errors import OversizedMessage, ProtocolError
+from protocol.messages import (
+    MAX_BATCH,
+    Answer,
+    AnswerBatch,
+    DemonstrationMsg,
+    Gossip,
+    Query,
+    QueryBatch,
+    Status,
+)
 from scenarios.base import Scenario
 from swarm.learners.base import PreferenceLearner
 from swarm.learners.problem import Candidate
@@ -95,6 +107,8 @@ class Pair:
         a_phi: ``(d,)`` descriptor of ``a``.
         b_phi: ``(d,)`` descriptor of ``b``.
         tries: queries sent for this pair (> 1 after a reassignment).
+        a_bytes: msgpack of ``a_msg`` as stored in the archive (encoded on first use).
+        b_bytes: msgpack of ``b_msg`` (encoded on first use).
     """
 
     a: Candidate | None
@@ -104,6 +118,14 @@ class Pair:
     a_phi: np.ndarray
     b_phi: np.ndarray
     tries: int = 0
+    a_bytes: bytes | None = None
+    b_bytes: bytes | None = None
+
+    def demo_bytes(self) -> tuple[bytes, bytes]:
+        """``(a_bytes, b_bytes)``, encoding them the first time."""
+        if self.a_bytes is None or self.b_bytes is None:
+            self.a_bytes, self.b_bytes = encode(self.a_msg), encode(self.b_msg)
+        return self.a_bytes, self.b_bytes
 
 
 @dataclass(eq=False)
@@ -255,13 +277,14 @@ class FixedPairBrain:
         self.a, self.b = a, b
         self._phi_a = np.asarray(a.descriptor, dtype=np.float64)
         self._phi_b = np.asarray(b.descriptor, dtype=np.float64)
+        self._bytes = (encode(a), encode(b))
         self.descriptor_dim = len(a.descriptor)
         self.max_open = max_open
         self.told = 0
         self.gossiped = 0
 
     def next_pair(self) -> Pair:
-        return Pair(None, None, self.a, self.b, self._phi_a, self._phi_b)
+        return Pair(None, None, self.a, self.b, self._phi_a, self._phi_b, 0, *self._bytes)
 
     def select_teacher(self, teachers: Sequence[str], pair: Pair) -> str | None:
         return None
@@ -308,6 +331,7 @@ class RobotNode:
         n_gossip: gossiped constraints added.
         n_sent: queries sent (a reassigned pair counts once per query).
         n_reassigned: queries closed unanswered (deadline passed or teacher gone).
+        n_rejected: rejected messages and answers (the sum of ``rejections``).
         iteration: pairs asked for.
     """
 
@@ -346,6 +370,7 @@ class RobotNode:
         self.n_gossip = 0
         self.n_sent = 0
         self.n_reassigned = 0
+        self.n_rejected = 0
         self.iteration = 0
         self.gossip_seen: set[tuple[str, str]] = set()
         self.status_bytes: bytes | None = None
@@ -390,74 +415,97 @@ class RobotNode:
 
     def reject(self, sender: str, why: str) -> None:
         self.rejections[sender] = self.rejections.get(sender, 0) + 1
+        self.n_rejected += 1
         self.last_error = why
 
     # ------------------------------------------------------------------ answers
 
     def check_answer(
         self, key: str, payload: bytes, arrived_at: float
-    ) -> tuple[StoredEvent, Pair] | None:
-        """Acceptance rules 1-6 of `docs/protocol.md` section 7 for one received answer.
+    ) -> list[tuple[StoredEvent, Pair]]:
+        """Acceptance rules 1-6 of `docs/protocol.md` section 7 for one received sample.
 
-        An accepted answer closes its query at once (a second copy in the same batch is a
-        duplicate) and is returned as the event to commit; a rejected one is counted.
+        The sample is an `Answer` or an `AnswerBatch` (whose envelope must pass rules 1-2 as a
+        whole; each of its answers then passes rules 3-6 on its own). An accepted answer closes
+        its query at once (a second copy in the same step is a duplicate) and is returned as the
+        event to commit; every rejection is counted (`reject`).
+
+        Returns:
+            ``(event, pair)`` of each accepted answer, in the sample's order.
         """
         try:
             parsed = keys.parse(key)
         except ProtocolError as err:
             self.reject(UNKNOWN, f"bad key: {err}")
-            return None
+            return []
         teacher = parsed.fields.get("teacher", UNKNOWN)
         try:
             if parsed.kind != "answer" or parsed.fields["robot"] != self.robot_id:
                 raise ProtocolError(f"key {key!r} is not an answer for {self.robot_id!r}")
             if parsed.fields["swarm"] != self.swarm_id:
                 raise ProtocolError(f"answer of swarm {parsed.fields['swarm']!r}")
-            ans = decode(payload, Answer)
-            if ans.robot != self.robot_id:
-                raise ProtocolError(f"Answer.robot {ans.robot!r} is not {self.robot_id!r}")
-            if ans.teacher != teacher:
-                raise ProtocolError(f"Answer.teacher {ans.teacher!r} disagrees with the key")
-            q = self.open.get(ans.query_id)
-            if q is None:
-                raise ProtocolError(f"answer to {ans.query_id!r}, which is not open")
-            if q.teacher != teacher:
-                raise ProtocolError(f"{ans.query_id!r} was sent to {q.teacher!r}, not {teacher!r}")
-            if arrived_at > q.deadline_at:
-                raise ProtocolError(f"stale answer to {ans.query_id!r}")
+            msg = decode(payload, (Answer, AnswerBatch))
+            what = type(msg).__name__
+            if msg.robot != self.robot_id:
+                raise ProtocolError(f"{what}.robot {msg.robot!r} is not {self.robot_id!r}")
+            if msg.teacher != teacher:
+                raise ProtocolError(f"{what}.teacher {msg.teacher!r} disagrees with the key")
         except ProtocolError as err:
             self.reject(teacher, str(err))
-            return None
-        del self.open[q.query_id]
+            return []
+        answers = (msg,) if type(msg) is Answer else msg.answers
+        out = []
+        for ans in answers:
+            q = self.open.get(ans.query_id)
+            if q is None:
+                self.reject(teacher, f"answer to {ans.query_id!r}, which is not open")
+            elif q.teacher != teacher:
+                self.reject(teacher, f"{ans.query_id!r} was sent to {q.teacher!r}, not {teacher!r}")
+            elif arrived_at > q.deadline_at:
+                self.reject(teacher, f"stale answer to {ans.query_id!r}")
+            else:
+                del self.open[q.query_id]
+                out.append((self._event(q, ans.verdict, arrived_at), q.pair))
+        return out
+
+    def _event(self, q: OpenQuery, verdict: str, arrived_at: float) -> StoredEvent:
         pair = q.pair
-        ev = StoredEvent(
+        a_demo, b_demo = pair.demo_bytes()
+        return StoredEvent(
             robot=self.robot_id,
             kind="answer",
             query_id=q.query_id,
             source=self.robot_id,
-            teacher=teacher,
-            verdict=ans.verdict,
+            teacher=q.teacher,
+            verdict=verdict,
             weight=1.0,
             competence=None,
             a_phi=pair.a_phi,
             b_phi=pair.b_phi,
             a_theta=None if pair.a is None else pair.a.theta,
             b_theta=None if pair.b is None else pair.b.theta,
-            a_demo=encode(pair.a_msg),
-            b_demo=encode(pair.b_msg),
+            a_demo=a_demo,
+            b_demo=b_demo,
             at=arrived_at,
         )
-        return ev, pair
 
-    def apply_answer(self, ev: StoredEvent, pair: Pair | None) -> Gossip | None:
-        """Count a committed answer, tell the learner; return the gossip to publish (or None)."""
+    def apply_answer(
+        self, ev: StoredEvent, pair: Pair | None, gossip: bool = True
+    ) -> Gossip | None:
+        """Count a committed answer, tell the learner; return the gossip to publish (or None).
+
+        Args:
+            ev: the committed answer.
+            pair: the pair it answers (None when replaying without one).
+            gossip: build the gossip message (False: the host does not gossip; return None).
+        """
         self.answers[ev.teacher] = self.answers.get(ev.teacher, 0) + 1
         self.n_answers += 1
         if pair is not None:
             self.brain.tell(pair, ev.verdict, ev.teacher, ev.weight)
         self._count_error(ev)
         self._metrics_row(ev.teacher)
-        if ev.verdict == "skip":
+        if ev.verdict == "skip" or not gossip:
             return None
         competence = self.brain.competence().get(ev.teacher, 0.75)
         return Gossip(
@@ -567,24 +615,24 @@ class RobotNode:
         chosen = self.brain.select_teacher(candidates, pair)
         if chosen in candidates:
             return chosen
+        return self._least_loaded(candidates)
+
+    def _least_loaded(self, candidates: Sequence[str]) -> str:
+        """The candidate with the fewest open queries, then fewest sent, then a rotation."""
         open_to: dict[str, int] = {}
         for q in self.open.values():
             open_to[q.teacher] = open_to.get(q.teacher, 0) + 1
         n = len(candidates)
-        return min(
-            enumerate(candidates),
-            key=lambda it: (
-                open_to.get(it[1], 0),
-                self.sent_to.get(it[1], 0),
-                (it[0] + self._offset) % n,
-            ),
-        )[1]
+        sent_to = self.sent_to
+        best, best_key = candidates[0], None
+        for i, t in enumerate(candidates):
+            k = (open_to.get(t, 0), sent_to.get(t, 0), (i + self._offset) % n)
+            if best_key is None or k < best_key:
+                best, best_key = t, k
+        return best
 
-    def send(
-        self, pair: Pair, now: float, live: Sequence[str], avoid: str | None = None
-    ) -> tuple[str, bytes]:
-        """Build the query for ``pair`` to a live teacher and open it; return (key, payload)."""
-        teacher = self.choose_teacher(pair, live, avoid)
+    def _open_query(self, pair: Pair, teacher: str, now: float) -> Query:
+        """Build the query for ``pair`` to ``teacher`` and record it as open."""
         qid = f"q{self.incarnation}-{self._counter}"
         self._counter += 1
         q = Query(
@@ -602,7 +650,55 @@ class RobotNode:
         self.open[qid] = OpenQuery(qid, pair, teacher, now, now + self.deadline_s)
         self.sent_to[teacher] = self.sent_to.get(teacher, 0) + 1
         self.n_sent += 1
+        return q
+
+    def send(
+        self, pair: Pair, now: float, live: Sequence[str], avoid: str | None = None
+    ) -> tuple[str, bytes]:
+        """Build the query for ``pair`` to a live teacher and open it; return (key, payload)."""
+        teacher = self.choose_teacher(pair, live, avoid)
+        q = self._open_query(pair, teacher, now)
         return keys.query(self.swarm_id, teacher, self.robot_id), encode(q)
+
+    def send_batched(
+        self, pairs: Sequence[Pair], now: float, live: Sequence[str]
+    ) -> list[tuple[str, bytes]]:
+        """Open a query for each pair and group them per teacher (batch extension).
+
+        A pair goes to the brain's ``select_teacher`` choice when it makes one, else every
+        such pair goes to the one least-loaded teacher (so that they share a sample).
+
+        Returns:
+            ``(key, payload)`` per sample: a v1 `Query` for a teacher with one query, else
+            `QueryBatch` es of at most `MAX_BATCH` queries (split further when one would
+            exceed the payload limit).
+        """
+        groups: dict[str, list[Query]] = {}
+        default: str | None = None
+        for pair in pairs:
+            teacher = self.brain.select_teacher(live, pair)
+            if teacher not in live:
+                if default is None:
+                    default = self._least_loaded(live)
+                teacher = default
+            groups.setdefault(teacher, []).append(self._open_query(pair, teacher, now))
+        out = []
+        for teacher, queries in groups.items():
+            key = keys.query(self.swarm_id, teacher, self.robot_id)
+            for i in range(0, len(queries), MAX_BATCH):
+                out.extend((key, p) for p in self._encode_queries(queries[i : i + MAX_BATCH]))
+        return out
+
+    def _encode_queries(self, queries: list[Query]) -> list[bytes]:
+        if len(queries) == 1:
+            return [encode(queries[0])]
+        try:
+            return [
+                encode(QueryBatch(robot=self.robot_id, teacher=queries[0].teacher, queries=queries))
+            ]
+        except OversizedMessage:
+            half = len(queries) // 2
+            return self._encode_queries(queries[:half]) + self._encode_queries(queries[half:])
 
     def new_pairs(self) -> list[Pair]:
         """Pairs to ask now: up to the brain's window, without exceeding ``max_queries``."""
@@ -643,6 +739,9 @@ class RobotNode:
         )
 
 
+SCAN_PERIOD_S = 0.05
+"""Longest time [s] between two visits of every robot by `RobotHost._ask` (deadline checks)."""
+
 InboxItem = tuple[str, Any, str, Any, float]
 """``(what, node or None, key, payload or alive flag, arrival Unix time [s])``."""
 
@@ -659,6 +758,8 @@ class StepReport:
     accepted: list[StoredEvent] = field(default_factory=list)
     metrics: list[dict] = field(default_factory=list)
     """the metrics rows written this step (one per accepted answer), for observers"""
+    counted_at: float = math.nan
+    """clock time [s] when this step's accepted answers were committed and counted (NaN: none)"""
 
 
 class RobotHost:
@@ -672,6 +773,11 @@ class RobotHost:
         gossip: publish and accept gossip.
         status_period_s: how often each robot's status reply is refreshed [s].
         clock: Unix time source [s].
+        batch_queries: send the queries a robot asks one teacher in one step as one
+            `QueryBatch` (the batch extension, `docs/protocol.md` 5.6), and give all of a step's
+            queries that the learner does not route itself to one least-loaded teacher. Only
+            for teachers that implement the extension (this repository's `TeacherNode` does);
+            a v1-only teacher refuses batches. Answers in batches are accepted either way.
     """
 
     def __init__(
@@ -684,6 +790,7 @@ class RobotHost:
         gossip: bool = True,
         status_period_s: float = 0.25,
         clock: Callable[[], float] = time.time,
+        batch_queries: bool = False,
     ) -> None:
         ids = [r.robot_id for r in robots]
         if len(set(ids)) != len(ids):
@@ -696,12 +803,16 @@ class RobotHost:
         self.gossip = gossip
         self.status_period_s = status_period_s
         self.clock = clock
+        self.batch_queries = bool(batch_queries)
         self.inbox: queue.SimpleQueue[InboxItem] = queue.SimpleQueue()
         self.live: set[str] = set()
         self.live_order: list[str] = []
         self.gossip_rejected = 0
         self._handles: list[Handle] = []
         self._last_status = -math.inf
+        self._last_scan = -math.inf
+        self._rescan = True
+        self._active: set[str] = set()
 
     def start(self) -> RobotHost:
         """Subscribe (answers, gossip, teachers' liveliness), serve status, declare tokens."""
@@ -750,18 +861,22 @@ class RobotHost:
         return all(r.done for r in self.robots)
 
     def step(self, timeout: float = 0.05) -> StepReport:
-        """One loop iteration (module docstring); waits up to ``timeout`` [s] for input."""
+        """One loop iteration (module docstring); waits up to ``timeout`` [s] for input.
+
+        The wait ends as soon as a callback enqueues something (a blocking queue get, not a
+        polling sleep).
+        """
         report = StepReport()
         items = drain(self.inbox, timeout)
         answers: list[tuple[RobotNode, StoredEvent, Pair]] = []
         gossips: list[tuple[RobotNode, StoredEvent]] = []
         for what, node, key, payload, arrived in items:
             if what == "answer":
-                checked = node.check_answer(key, payload, arrived)
-                if checked is None:
-                    report.rejected += 1
-                else:
-                    answers.append((node, *checked))
+                before = node.n_rejected
+                answers.extend(
+                    (node, *checked) for checked in node.check_answer(key, payload, arrived)
+                )
+                report.rejected += node.n_rejected - before
             elif what == "gossip":
                 report.rejected += self._check_gossip(key, payload, arrived, gossips)
             else:
@@ -770,18 +885,21 @@ class RobotHost:
         stored = {(ev.robot, ev.source, ev.query_id) for ev in self.store.commit(events)}
         # after the commit: count, learn, gossip
         for node, ev, pair in answers:
+            self._active.add(node.robot_id)  # a query closed: the robot may ask again
             if (ev.robot, ev.source, ev.query_id) not in stored:
                 node.reject(ev.teacher, f"duplicate answer {ev.query_id!r} (already stored)")
                 continue
             report.answers += 1
             report.accepted.append(ev)
-            msg = node.apply_answer(ev, pair)
-            if msg is not None and self.gossip:
+            msg = node.apply_answer(ev, pair, gossip=self.gossip)
+            if msg is not None:
                 self.bus.publish(keys.gossip(self.swarm_id, node.robot_id), encode(msg))
         for node, ev in gossips:
             if (ev.robot, ev.source, ev.query_id) in stored:
                 node.apply_gossip(ev)
                 report.gossip += 1
+        if report.answers:
+            report.counted_at = self.clock()
         self._ask(report)
         report.metrics = self._flush_metrics()
         self._refresh_status()
@@ -823,11 +941,25 @@ class RobotHost:
         else:
             self.live.discard(teacher)
         self.live_order = sorted(self.live)
+        self._rescan = True
 
     def _ask(self, report: StepReport) -> None:
+        """Expire, reassign and ask (module docstring, steps 4-5).
+
+        Every robot is visited when a teacher's token changed or `SCAN_PERIOD_S` passed since
+        the last full visit (so a deadline is noticed at most that late); in between, only the
+        robots that closed a query this step (the others have nothing new to ask).
+        """
         now = self.clock()
         live = self.live_order
-        for node in self.robots:
+        if self._rescan or now - self._last_scan >= SCAN_PERIOD_S:
+            self._rescan, self._last_scan = False, now
+            nodes = self.robots
+        else:
+            active = self._active
+            nodes = [node for node in self.robots if node.robot_id in active]
+        self._active = set()
+        for node in nodes:
             expired = node.expire(now, self.live)
             report.reassigned += len(expired)
             node.waiting.extend(expired)
@@ -835,6 +967,15 @@ class RobotHost:
                 node.waiting.clear()
                 continue
             if not live:
+                continue
+            if self.batch_queries:
+                pairs = list(node.waiting)
+                pairs.extend(node.new_pairs())  # counts the waiting pairs as outstanding
+                node.waiting.clear()
+                if pairs:
+                    for key, payload in node.send_batched(pairs, self.clock(), live):
+                        self._publish(key, payload)
+                    report.sent += len(pairs)
                 continue
             while node.waiting:
                 pair = node.waiting.popleft()

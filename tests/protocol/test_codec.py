@@ -3,6 +3,7 @@ every bad payload raises the matching ProtocolError subclass and nothing else.""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from typing import Any
@@ -25,12 +26,15 @@ from protocol.errors import (
     WrongVersion,
 )
 from protocol.messages import (
+    MAX_BATCH,
     MESSAGE_TYPES,
     SCHEMA_VERSION,
     Answer,
+    AnswerBatch,
     DemonstrationMsg,
     Gossip,
     Query,
+    QueryBatch,
     Status,
 )
 
@@ -129,7 +133,32 @@ statuses = st.builds(
     extra=float_maps,
 )
 
-messages = st.one_of(demonstrations(), queries(), answers, gossips(), statuses)
+
+@st.composite
+def query_batches(draw: Any) -> QueryBatch:
+    robot, teacher = draw(ids), draw(ids)
+    qids = draw(st.lists(ids, min_size=1, max_size=3, unique=True))
+    items = [
+        msgspec.structs.replace(draw(queries()), query_id=q, robot=robot, teacher=teacher)
+        for q in qids
+    ]
+    return QueryBatch(robot=robot, teacher=teacher, queries=items)
+
+
+@st.composite
+def answer_batches(draw: Any) -> AnswerBatch:
+    robot, teacher = draw(ids), draw(ids)
+    qids = draw(st.lists(ids, min_size=1, max_size=4, unique=True))
+    items = [
+        msgspec.structs.replace(draw(answers), query_id=q, robot=robot, teacher=teacher)
+        for q in qids
+    ]
+    return AnswerBatch(robot=robot, teacher=teacher, answers=items)
+
+
+messages = st.one_of(
+    demonstrations(), queries(), answers, gossips(), statuses, query_batches(), answer_batches()
+)
 
 
 def answer() -> Answer:
@@ -162,6 +191,29 @@ def query(**changes: Any) -> Query:
     }
     fields.update(changes)
     return Query(**fields)
+
+
+def answer_batch(n: int = 2, **changes: Any) -> AnswerBatch:
+    fields = {
+        "robot": "r1",
+        "teacher": "alice",
+        "answers": [
+            Answer(query_id=f"q{i}", robot="r1", teacher="alice", verdict="a", answered_at=1.5)
+            for i in range(n)
+        ],
+    }
+    fields.update(changes)
+    return AnswerBatch(**fields)
+
+
+def query_batch(n: int = 2, **changes: Any) -> QueryBatch:
+    fields = {
+        "robot": "r1",
+        "teacher": "alice",
+        "queries": [query(query_id=f"q{i}") for i in range(n)],
+    }
+    fields.update(changes)
+    return QueryBatch(**fields)
 
 
 def raw(msg: Any) -> dict[str, Any]:
@@ -266,6 +318,8 @@ def test_kind_of_names_every_message() -> None:
         "answer",
         "gossip",
         "status",
+        "query_batch",
+        "answer_batch",
     ]
     with pytest.raises(TypeError):
         kind_of(dict)
@@ -453,6 +507,45 @@ def test_demo_to_msg_rejects_an_empty_descriptor() -> None:
             NonFiniteValue,
             "Status.true_utility must be finite",
         ),
+        (
+            lambda: answer_batch(answers=[]),
+            MalformedMessage,
+            "AnswerBatch.answers must be a list of 1 to 256 Answer messages, got length 0",
+        ),
+        (
+            lambda: answer_batch(answers=[answer(), answer()]),
+            MalformedMessage,
+            "AnswerBatch.answers[1] repeats query_id 'q7'",
+        ),
+        (
+            lambda: answer_batch(robot="r2"),
+            MalformedMessage,
+            "AnswerBatch.answers[0] is between robot 'r1' and teacher 'alice'; every Answer of the "
+            "batch must be between 'r2' and 'alice'",
+        ),
+        (
+            lambda: answer_batch(answers=[query()]),
+            MalformedMessage,
+            "AnswerBatch.answers[0] must be of type Answer, got Query",
+        ),
+        (
+            lambda: query_batch(teacher="bob"),
+            MalformedMessage,
+            "QueryBatch.queries[0] is between robot 'r1' and teacher 'alice'; every Query of the "
+            "batch must be between 'r1' and 'bob'",
+        ),
+        (
+            lambda: query_batch(queries=[query(query_id="q1"), query(query_id="q1")]),
+            MalformedMessage,
+            "QueryBatch.queries[1] repeats query_id 'q1'",
+        ),
+        (
+            lambda: query_batch(queries=[query(query_id=f"q{i}") for i in range(MAX_BATCH + 1)]),
+            MalformedMessage,
+            "QueryBatch.queries must be a list of 1 to 256 Query messages, got length 257",
+        ),
+        (lambda: query_batch(robot="r 1"), InvalidIdentifier, "QueryBatch.robot must match"),
+        (lambda: query_batch(queries=(query(),)), MalformedMessage, "got tuple"),
     ],
 )
 def test_construction_validates(build: Any, error: type, message: str) -> None:
@@ -590,6 +683,176 @@ def test_non_finite_value_wins_over_other_problems_in_the_same_payload() -> None
     m["b"]["unknown"] = 1  # and a third
     with pytest.raises(NonFiniteValue, match=re.escape("$.a.tracks[0][1][0]")):
         decode(pack(m), Query)
+
+
+# -- the batch extension on the wire -----------------------------------------------------------
+
+
+def test_batches_carry_complete_v1_messages() -> None:
+    m = raw(answer_batch(2))
+    assert list(m) == ["kind", "v", "robot", "teacher", "answers"]
+    assert (m["kind"], m["v"], m["robot"], m["teacher"]) == ("answer_batch", 1, "r1", "alice")
+    assert m["answers"][1] == raw(
+        Answer(query_id="q1", robot="r1", teacher="alice", verdict="a", answered_at=1.5)
+    )
+    q = raw(query_batch(2))
+    assert q["kind"] == "query_batch" and q["queries"][0] == raw(query(query_id="q0"))
+    assert decode(pack(q), (Query, QueryBatch)) == query_batch(2)
+    # a v1 message is still a v1 message where a batch is also accepted
+    assert decode(encode(answer()), (Answer, AnswerBatch)) == answer()
+
+
+def test_the_documented_answer_batch_example_decodes() -> None:
+    # docs/protocol.md section 5.6, as msgpack-as-JSON
+    example = {
+        "kind": "answer_batch",
+        "v": 1,
+        "robot": "r1",
+        "teacher": "alice",
+        "answers": [
+            {
+                "kind": "answer",
+                "v": 1,
+                "query_id": "q0-4",
+                "robot": "r1",
+                "teacher": "alice",
+                "verdict": "a",
+                "answered_at": 1767225600.25,
+            },
+            {
+                "kind": "answer",
+                "v": 1,
+                "query_id": "q0-5",
+                "robot": "r1",
+                "teacher": "alice",
+                "verdict": "tie",
+                "answered_at": 1767225600.25,
+            },
+        ],
+    }
+    got = decode(pack(example), (Answer, AnswerBatch))
+    assert type(got) is AnswerBatch
+    assert [(a.query_id, a.verdict) for a in got.answers] == [("q0-4", "a"), ("q0-5", "tie")]
+    assert raw(got) == example
+
+
+def _batch_payload(mutate: Any, batch: Any = None) -> bytes:
+    m = raw(answer_batch(3) if batch is None else batch)
+    mutate(m)
+    return pack(m)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "error", "message"),
+    [
+        (
+            lambda m: m["answers"][2].update(query_id="q0"),
+            MalformedMessage,
+            "AnswerBatch.answers[2] repeats query_id 'q0'",
+        ),
+        (
+            lambda m: m["answers"][1].update(robot="r2"),
+            MalformedMessage,
+            "AnswerBatch.answers[1] is between robot 'r2' and teacher 'alice'",
+        ),
+        (
+            lambda m: m["answers"][0].update(teacher="bob"),
+            MalformedMessage,
+            "AnswerBatch.answers[0] is between robot 'r1' and teacher 'bob'",
+        ),
+        (lambda m: m["answers"][1].update(v=2), WrongVersion, "AnswerBatch.answers[1]: Answer.v"),
+        (
+            lambda m: m["answers"][1].update(answered_at=math.inf),
+            NonFiniteValue,
+            "AnswerBatch.answers[1]: Answer.answered_at must be finite",
+        ),
+        (lambda m: m["answers"][1].update(kind="query"), MalformedMessage, "answers[1].kind"),
+        (lambda m: m["answers"][1].pop("kind"), MalformedMessage, "invalid answer_batch message"),
+        (lambda m: m["answers"][1].update(verdict="maybe"), MalformedMessage, "answers[1]"),
+        (
+            lambda m: m["answers"][1].update(robot="r 1"),
+            InvalidIdentifier,
+            "AnswerBatch.answers[1]: Answer.robot must match",
+        ),
+        (lambda m: m.update(answers=[]), MalformedMessage, "got length 0"),
+        (lambda m: m.update(answers=m["answers"][0]), MalformedMessage, "answer_batch"),
+        (lambda m: m.update(extra=1), MalformedMessage, "invalid answer_batch message"),
+        (lambda m: m.pop("teacher"), MalformedMessage, "invalid answer_batch message"),
+        (lambda m: m.update(v=2), WrongVersion, "got v=2"),
+    ],
+)
+def test_bad_answer_batches(mutate: Any, error: type, message: str) -> None:
+    with pytest.raises(error, match=re.escape(message)):
+        decode(_batch_payload(mutate), (Answer, AnswerBatch))
+
+
+@pytest.mark.parametrize(
+    ("mutate", "error", "message"),
+    [
+        (
+            lambda m: m["queries"][1].update(robot="r9"),
+            MalformedMessage,
+            "QueryBatch.queries[1] is between robot 'r9' and teacher 'alice'",
+        ),
+        (
+            lambda m: m["queries"][1].update(query_id="q0"),
+            MalformedMessage,
+            "QueryBatch.queries[1] repeats query_id 'q0'",
+        ),
+        (
+            lambda m: m["queries"][1]["a"]["tracks"][0][1].__setitem__(2, math.nan),
+            NonFiniteValue,
+            "QueryBatch.queries[1].a: DemonstrationMsg.tracks[0][1][2] must be finite",
+        ),
+        (
+            lambda m: m["queries"][0]["b"].update(kind="answer"),
+            MalformedMessage,
+            "invalid query_batch message",
+        ),
+        (lambda m: m["queries"][0]["b"].update(v=0), WrongVersion, "QueryBatch.queries[0].b"),
+        (lambda m: m["queries"].append(raw(answer())), MalformedMessage, "queries[2].kind"),
+    ],
+)
+def test_bad_query_batches(mutate: Any, error: type, message: str) -> None:
+    with pytest.raises(error, match=re.escape(message)):
+        decode(_batch_payload(mutate, query_batch(2)), (Query, QueryBatch))
+
+
+def test_a_batch_is_refused_where_only_v1_is_expected_and_oversized_batches_are_refused() -> None:
+    with pytest.raises(
+        WrongKind, match=re.escape("expected kind in ('answer',), got 'answer_batch'")
+    ):
+        decode(encode(answer_batch(2)), Answer)
+    big = demo_msg(tracks=[[[0.5, 0.5, 0.5]] * 20_000], descriptor=[1.0])  # ~0.5 MiB each
+    batch = query_batch(queries=[query(query_id=f"q{i}", a=big, b=big) for i in range(5)])
+    with pytest.raises(OversizedMessage, match=f"more than the {MAX_PAYLOAD_BYTES} allowed"):
+        encode(batch)
+    payload = msgspec.msgpack.encode(batch)  # a foreign sender ignoring the limit
+    with pytest.raises(OversizedMessage, match=f"is {len(payload)} bytes"):
+        decode(payload, QueryBatch)
+
+
+def test_msg_to_demo_builds_what_the_validating_constructor_builds() -> None:
+    msg = demo_msg(summary={"zones_both": 1, "t": 0.5})  # an int summary value becomes a float
+    got = msg_to_demo(msg, "arena")
+    want = Demonstration(
+        scenario="arena",
+        policy=msg.policy,
+        tracks=np.array(msg.tracks),
+        descriptor=np.array(msg.descriptor),
+        dt=msg.dt,
+        summary=dict(msg.summary),
+    )
+    names = [f.name for f in dataclasses.fields(Demonstration)]
+    assert sorted(vars(got)) == sorted(names)  # every field set, no other attribute
+    for name in names:
+        a, b = getattr(got, name), getattr(want, name)
+        if isinstance(b, np.ndarray):
+            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b)
+        else:
+            assert a == b and type(a) is type(b), name
+    assert type(got.summary["zones_both"]) is float
+    assert (got.n_robots, got.steps) == (2, 1)
 
 
 # -- fuzzing: nothing but ProtocolError ---------------------------------------------------------

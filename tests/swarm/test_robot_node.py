@@ -3,6 +3,7 @@ reassignment, verdict convention, gossip, status, resume, and bad payloads."""
 
 from __future__ import annotations
 
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -12,7 +13,15 @@ import scenarios
 from protocol import keys
 from protocol.bus import InMemoryBus, InMemoryHub
 from protocol.codec import decode, encode
-from protocol.messages import Answer, DemonstrationMsg, Gossip, Query, Status
+from protocol.messages import (
+    Answer,
+    AnswerBatch,
+    DemonstrationMsg,
+    Gossip,
+    Query,
+    QueryBatch,
+    Status,
+)
 from swarm.learners.harness import make_learner, make_teacher
 from swarm.learners.problem import PolicySearchProblem
 from swarm.nodes.robot import FixedPairBrain, LearnerBrain, RobotHost, RobotNode, flip_verdict
@@ -36,7 +45,7 @@ class Clock:
 class Net:
     """A host with robots on one in-memory bus; teachers are tokens on another bus."""
 
-    def __init__(self, tmp_path, nodes, gossip=True) -> None:
+    def __init__(self, tmp_path, nodes, gossip=True, batch=False) -> None:
         self.hub = InMemoryHub()
         self.bus = InMemoryBus(self.hub)
         self.other = InMemoryBus(self.hub)
@@ -44,13 +53,37 @@ class Net:
         self.store = ArchiveStore(tmp_path / "archive.sqlite")
         for n in nodes:
             n.incarnation = self.store.begin_incarnation(n.robot_id)
-        self.host = RobotHost(self.bus, S, nodes, self.store, gossip=gossip, clock=self.clock)
+        self.host = RobotHost(
+            self.bus, S, nodes, self.store, gossip=gossip, clock=self.clock, batch_queries=batch
+        )
         self.host.start()
         self.queries: list[tuple[str, Query]] = []
-        self.other.subscribe(
-            "swarm/s1/query/*/*", lambda k, p: self.queries.append((k, decode(p, Query)))
-        )
+        self.samples: list[tuple[str, Query | QueryBatch]] = []
+        self.other.subscribe("swarm/s1/query/*/*", self._on_query)
         self.tokens = {}
+
+    def _on_query(self, key: str, payload: bytes) -> None:
+        msg = decode(payload, (Query, QueryBatch))
+        self.samples.append((key, msg))
+        self.queries.extend((key, q) for q in (msg.queries if type(msg) is QueryBatch else [msg]))
+
+    def answer_batch(self, qs, verdicts="a", teacher=None, key=None) -> None:
+        teacher = teacher or qs[0].teacher
+        batch = AnswerBatch(
+            robot=qs[0].robot,
+            teacher=teacher,
+            answers=[
+                Answer(
+                    query_id=q.query_id,
+                    robot=q.robot,
+                    teacher=teacher,
+                    verdict=v,
+                    answered_at=self.clock.t,
+                )
+                for q, v in zip(qs, verdicts * len(qs), strict=False)
+            ],
+        )
+        self.other.publish(key or keys.answer(S, qs[0].robot, teacher), encode(batch))
 
     def teacher(self, tid: str) -> None:
         self.tokens[tid] = self.other.declare_liveliness(keys.alive_teacher(S, tid))
@@ -167,7 +200,7 @@ def test_unknown_query_and_stale_answers_are_rejected(one):
         ),
         1010.5,
     )
-    assert ev is None and "stale answer" in node.last_error
+    assert ev == [] and "stale answer" in node.last_error
     assert one.store.events("r1") == []
 
 
@@ -372,3 +405,196 @@ def test_random_and_mutated_payloads_are_rejected_and_change_nothing(one, payloa
     assert len(one.store.events("r1")) == events_before + accepted
     assert node.open == open_before and node.n_answers == 0
     assert one.bus.callback_errors == 0
+
+
+# -- the batch extension ------------------------------------------------------------------------
+
+
+@pytest.fixture
+def batched(tmp_path):
+    net = Net(tmp_path, [fixed_node(max_open=4, max_queries=12)], batch=True)
+    for t in ("alice", "bob"):
+        net.teacher(t)
+    net.host.step(0)
+    yield net
+    net.close()
+
+
+def test_batching_sends_a_step_s_queries_to_one_teacher_in_one_sample(batched):
+    ((key, first),) = batched.samples
+    assert type(first) is QueryBatch and first.robot == "r1"
+    assert [q.query_id for q in first.queries] == ["q0-0", "q0-1", "q0-2", "q0-3"]
+    assert key == keys.query(S, first.teacher, "r1")
+    assert {q.teacher for q in first.queries} == {first.teacher}
+    batched.answer_batch(first.queries, "ab")
+    report = batched.host.step(0)
+    node = batched.host.robots[0]
+    assert report.answers == 4 and node.n_answers == 4 and node.rejections == {}
+    assert [(e.query_id, e.verdict, e.seq) for e in batched.store.events("r1")] == [
+        ("q0-0", "a", 0),
+        ("q0-1", "b", 1),
+        ("q0-2", "a", 2),
+        ("q0-3", "b", 3),
+    ]
+    # the next four go out together, to the teacher that has had fewer
+    ((key2, second),) = batched.samples[1:]
+    assert [q.query_id for q in second.queries] == ["q0-4", "q0-5", "q0-6", "q0-7"]
+    assert {second.teacher, first.teacher} == {"alice", "bob"}
+
+
+def test_an_answer_batch_is_judged_answer_by_answer(batched):
+    node = batched.host.robots[0]
+    (_, sent) = batched.samples[0]
+    qs = sent.queries
+    fake = msgspec.structs.replace(qs[0], query_id="q9-9")
+    batched.answer_batch([qs[0], fake, qs[1]])
+    report = batched.host.step(0)
+    assert report.answers == 2 and report.rejected == 1
+    assert node.rejections == {sent.teacher: 1} and "'q9-9', which is not open" in node.last_error
+    assert [e.query_id for e in batched.store.events("r1")] == ["q0-0", "q0-1"]
+    # the same batch again: every answer is now for a query that is not open
+    batched.answer_batch([qs[0], qs[1]])
+    assert batched.host.step(0).rejected == 2 and node.n_answers == 2
+
+
+def test_an_answer_batch_from_the_wrong_teacher_is_refused(batched):
+    node = batched.host.robots[0]
+    (_, sent) = batched.samples[0]
+    other = "bob" if sent.teacher == "alice" else "alice"
+    batched.answer_batch(sent.queries, teacher=other)  # under the other teacher's own key
+    report = batched.host.step(0)
+    assert report.answers == 0 and report.rejected == 4 and node.rejections == {other: 4}
+    assert f"was sent to {sent.teacher!r}, not {other!r}" in node.last_error
+    assert batched.store.events("r1") == [] and len(node.open) == 4
+
+
+def _raw_batch(net, mutate):
+    (_, sent) = net.samples[0]
+    m = msgspec.msgpack.decode(
+        encode(
+            AnswerBatch(
+                robot="r1",
+                teacher=sent.teacher,
+                answers=[
+                    Answer(
+                        query_id=q.query_id,
+                        robot="r1",
+                        teacher=sent.teacher,
+                        verdict="a",
+                        answered_at=1.0,
+                    )
+                    for q in sent.queries
+                ],
+            )
+        )
+    )
+    mutate(m)
+    return sent.teacher, msgspec.msgpack.encode(m)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "why"),
+    [
+        (
+            lambda m: m["answers"][1].update(query_id=m["answers"][0]["query_id"]),
+            "repeats query_id",
+        ),
+        (lambda m: m["answers"][2].update(robot="r2"), "every Answer of the batch must be between"),
+        (lambda m: m.update(robot="r2"), "every Answer of the batch must be between"),
+        (
+            lambda m: (m.update(robot="r2"), [a.update(robot="r2") for a in m["answers"]]),
+            "AnswerBatch.robot 'r2' is not 'r1'",
+        ),
+        (
+            lambda m: (m.update(teacher="eve"), [a.update(teacher="eve") for a in m["answers"]]),
+            "AnswerBatch.teacher 'eve' disagrees with the key",
+        ),
+        (lambda m: m["answers"][3].update(answered_at=float("nan")), "must be finite"),
+        (lambda m: m["answers"][0].update(v=2), "Answer.v must be schema version 1"),
+        (lambda m: m.update(kind="query_batch"), "got 'query_batch'"),
+        (lambda m: m.update(answers=[]), "got length 0"),
+    ],
+)
+def test_a_bad_answer_batch_is_refused_whole_and_changes_nothing(batched, mutate, why):
+    node = batched.host.robots[0]
+    teacher, payload = _raw_batch(batched, mutate)
+    open_before = dict(node.open)
+    batched.other.publish(keys.answer(S, "r1", teacher), payload)
+    report = batched.host.step(0)
+    assert report.answers == 0 and report.rejected == 1 and node.rejections == {teacher: 1}
+    assert why in node.last_error
+    assert batched.store.events("r1") == [] and node.open == open_before
+    assert batched.bus.callback_errors == 0
+
+
+def test_an_oversized_answer_batch_is_refused_before_decoding(batched):
+    node = batched.host.robots[0]
+    teacher, payload = _raw_batch(batched, lambda m: m.update(pad="x" * (4 * 1024 * 1024)))
+    batched.other.publish(keys.answer(S, "r1", teacher), payload)
+    assert batched.host.step(0).rejected == 1 and "more than the 4194304 allowed" in node.last_error
+    assert batched.store.events("r1") == []
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data())
+def test_mutated_answer_batches_are_rejected_and_change_nothing(batched, data):
+    # answers to ids of another length than the open ones ("q0-0"): one flipped byte cannot make
+    # a valid answer to an open query, so nothing may be accepted
+    node = batched.host.robots[0]
+    (_, sent) = batched.samples[0]
+    payload = bytearray(
+        encode(
+            AnswerBatch(
+                robot="r1",
+                teacher=sent.teacher,
+                answers=[
+                    Answer(
+                        query_id=f"zz-{i:02d}",
+                        robot="r1",
+                        teacher=sent.teacher,
+                        verdict="a",
+                        answered_at=1.0,
+                    )
+                    for i in range(3)
+                ],
+            )
+        )
+    )
+    i = data.draw(st.integers(0, len(payload) - 1))
+    payload[i] ^= data.draw(st.integers(1, 255))
+    open_before = dict(node.open)
+    rejected_before = node.n_rejected
+    key = data.draw(
+        st.sampled_from([keys.answer(S, "r1", sent.teacher), keys.answer(S, "r1", "x")])
+    )
+    batched.other.publish(key, bytes(payload))
+    report = batched.host.step(0)
+    assert report.answers == 0 and batched.store.events("r1") == []
+    assert 1 <= node.n_rejected - rejected_before <= 3 and report.rejected >= 1
+    assert node.open == open_before and node.n_answers == 0
+    assert batched.bus.callback_errors == 0
+
+
+def test_batched_robots_and_a_teacher_pool_on_the_in_memory_bus(tmp_path):
+    nodes = [fixed_node(f"r{i}", max_queries=9, max_open=3) for i in range(3)]
+    net = Net(tmp_path, nodes, gossip=False, batch=True)
+    pool = TeacherPool(
+        net.other,
+        S,
+        [make_teacher("oracle", SC, seed=0, teacher_id=t) for t in ("alice", "bob")],
+    ).start()
+    try:
+        net.clock.t = __import__("time").time()
+        while not net.host.done:
+            net.host.step(0)
+            pool.poll(0)
+        assert [n.n_answers for n in nodes] == [9, 9, 9]
+        assert [n.n_sent for n in nodes] == [9, 9, 9] and all(not n.open for n in nodes)
+        assert sum(pool.answered.values()) == 27
+        assert all(type(m) is QueryBatch and len(m.queries) == 3 for _, m in net.samples)
+        assert [len(net.store.events(n.robot_id)) for n in nodes] == [9, 9, 9]
+    finally:
+        pool.stop()
+        net.close()

@@ -13,9 +13,9 @@ import scenarios
 from protocol import keys
 from protocol.codec import encode
 from protocol.config import acl_rules, session_config, write_users_file
-from protocol.messages import Answer
+from protocol.messages import Answer, AnswerBatch, DemonstrationMsg
 from protocol.zenoh_bus import ZenohBus
-from swarm.nodes.robot import RobotHost
+from swarm.nodes.robot import FixedPairBrain, RobotHost, RobotNode
 from swarm.nodes.run import RunConfig, build_robots, free_endpoint
 from swarm.nodes.store import ArchiveStore
 from teachers import Oracle, SimulatedTeacher
@@ -100,6 +100,52 @@ def test_a_teacher_cannot_answer_under_another_teacher_s_key(hub, tmp_path):
             alice.poll(0.05)
             host.step(0.05)
         assert node.n_answers == 1 and [e.teacher for e in store.events("r1")] == ["alice"]
+    finally:
+        alice.stop()
+        host.stop()
+        store.close()
+
+
+@pytest.mark.timeout(30)
+def test_the_access_rules_hold_for_answer_batches(hub, tmp_path):
+    demo = DemonstrationMsg(policy="a", descriptor=[1.0], dt=0.1, tracks=[[[0.0, 0.0, 0.0]]])
+    node = RobotNode(
+        "r1",
+        FixedPairBrain("arena", demo, demo, max_open=2),
+        swarm_id=S,
+        max_queries=2,
+        deadline_s=20.0,
+    )
+    store = ArchiveStore(tmp_path / "archive.sqlite")
+    host = RobotHost(hub("r1", "r1-pw"), S, [node], store, batch_queries=True).start()
+    bob_bus = hub("bob", "bob-pw")
+    sc = scenarios.get("arena", horizon=30)
+    alice = TeacherNode(
+        hub("alice", "alice-pw"), S, SimulatedTeacher("alice", sc.utility, Oracle(), 0)
+    ).start()
+    try:
+        end = time.monotonic() + 10
+        while len(node.open) < 2 and time.monotonic() < end:
+            host.step(0.05)
+        assert {q.teacher for q in node.open.values()} == {"alice"}
+        forged = AnswerBatch(
+            robot="r1",
+            teacher="alice",
+            answers=[
+                Answer(
+                    query_id=q, robot="r1", teacher="alice", verdict="b", answered_at=time.time()
+                )
+                for q in sorted(node.open)
+            ],
+        )
+        for _ in range(20):  # bob's batch under alice's key: the router drops it
+            bob_bus.publish(keys.answer(S, "r1", "alice"), encode(forged))
+            host.step(0.05)
+        assert node.n_answers == 0 and store.events("r1") == [] and node.rejections == {}
+        while node.n_answers < 2 and time.monotonic() < end + 10:  # alice's own batch: accepted
+            alice.poll(0.05)
+            host.step(0.05)
+        assert node.n_answers == 2 and [e.teacher for e in store.events("r1")] == ["alice"] * 2
     finally:
         alice.stop()
         host.stop()

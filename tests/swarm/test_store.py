@@ -98,3 +98,29 @@ def test_a_file_that_is_not_a_database_is_refused(tmp_path):
     bad.write_bytes(b"this is not sqlite" * 100)
     with pytest.raises(ValueError, match=re.escape("is not a robot archive database")):
         ArchiveStore(bad)
+
+
+def test_a_batch_with_a_duplicate_falls_back_without_gaps_in_the_numbering(tmp_path):
+    with ArchiveStore(tmp_path / "a.sqlite") as store:
+        store.commit([event("r1", "q0-1")])
+        batch = [event("r1", "q0-0"), event("r1", "q0-1", verdict="b"), event("r1", "q0-0")]
+        batch += [event("r1", "q0-2"), event("r2", "q0-1")]
+        stored = store.commit(batch)
+        # the stored copy of q0-1 and the second q0-0 are duplicates; numbers stay contiguous
+        assert [(e.robot, e.query_id, e.seq) for e in stored] == [
+            ("r1", "q0-0", 1),
+            ("r1", "q0-2", 2),
+            ("r2", "q0-1", 0),
+        ]
+        assert [e.seq for e in batch] == [-1] * 5  # the caller's events are not changed
+        assert [(e.query_id, e.seq, e.verdict) for e in store.events("r1")] == [
+            ("q0-1", 0, "a"),
+            ("q0-0", 1, "a"),
+            ("q0-2", 2, "a"),
+        ]
+        # and the next batch (no duplicate: one executemany) continues the numbering
+        assert [e.seq for e in store.commit([event("r1", f"q1-{i}") for i in range(3)])] == [
+            3,
+            4,
+            5,
+        ]

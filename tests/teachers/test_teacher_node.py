@@ -13,7 +13,7 @@ import scenarios
 from protocol import keys
 from protocol.bus import InMemoryBus, InMemoryHub
 from protocol.codec import decode, encode, msg_to_demo
-from protocol.messages import Answer, DemonstrationMsg, Query
+from protocol.messages import Answer, AnswerBatch, DemonstrationMsg, Query, QueryBatch
 from teachers import Oracle, SimulatedTeacher
 from teachers.node import (
     HumanTeacher,
@@ -62,9 +62,10 @@ class Net:
         self.hub = InMemoryHub()
         self.teacher_bus = InMemoryBus(self.hub)
         self.robot_bus = InMemoryBus(self.hub)
-        self.answers: list[tuple[str, Answer]] = []
+        self.answers: list[tuple[str, Answer | AnswerBatch]] = []
         self.robot_bus.subscribe(
-            "swarm/s1/answer/*/*", lambda k, p: self.answers.append((k, decode(p, Answer)))
+            "swarm/s1/answer/*/*",
+            lambda k, p: self.answers.append((k, decode(p, (Answer, AnswerBatch)))),
         )
         self.now = now
         oracle = SimulatedTeacher("alice", ARENA.utility, Oracle(), seed=0)
@@ -72,7 +73,7 @@ class Net:
             self.teacher_bus, S, oracle, scenario="arena", clock=lambda: self.now
         ).start()
 
-    def put(self, q: Query | bytes, key: str | None = None) -> None:
+    def put(self, q: Query | QueryBatch | bytes, key: str | None = None) -> None:
         payload = q if isinstance(q, bytes) else encode(q)
         robot = "r1" if isinstance(q, bytes) else q.robot
         self.robot_bus.publish(key or keys.query(S, "alice", robot), payload)
@@ -233,3 +234,114 @@ def test_oracle_utilities_of_the_fixture_demonstrations():
     assert ARENA.utility(msg_to_demo(GOOD, "arena")) == pytest.approx(1.05)
     assert ARENA.utility(msg_to_demo(BAD, "arena")) == 0.0
     assert np.isfinite(ARENA.utility(msg_to_demo(GOOD, "arena")))
+
+
+# -- the batch extension ------------------------------------------------------------------------
+
+
+def batch(*qs: Query, robot: str = "r1", teacher: str = "alice") -> QueryBatch:
+    return QueryBatch(robot=robot, teacher=teacher, queries=list(qs))
+
+
+def test_a_query_batch_is_answered_in_one_answer_batch_query_by_query(net):
+    net.put(batch(query(), query(qid="q0-1", a=BAD, b=GOOD), query(qid="q0-2", sent_at=900.0)))
+    assert net.node.poll(0) == 2
+    ((key, sent),) = net.answers
+    assert key == "swarm/s1/answer/r1/alice" and type(sent) is AnswerBatch
+    assert (sent.robot, sent.teacher) == ("r1", "alice")
+    assert [(a.query_id, a.verdict, a.answered_at) for a in sent.answers] == [
+        ("q0-0", "a", 1001.0),
+        ("q0-1", "b", 1001.0),
+    ]
+    assert net.node.rejected == {"r1": 1} and "stale query 'q0-2'" in net.node.last_error
+    assert net.node.answered == 2 and net.node.answered_by_robot == {"r1": 2}
+    # the same batch again: two duplicates and the stale one, nothing sent
+    net.put(batch(query(), query(qid="q0-1", a=BAD, b=GOOD), query(qid="q0-2", sent_at=900.0)))
+    assert net.node.poll(0) == 0 and len(net.answers) == 1 and net.node.rejected == {"r1": 4}
+    # a v1 query is still answered with a v1 answer
+    net.put(query(qid="q0-3"))
+    assert net.node.poll(0) == 1 and type(net.answers[-1][1]) is Answer
+
+
+@pytest.mark.parametrize(
+    ("msg", "key", "why"),
+    [
+        (
+            batch(query(teacher="bob"), teacher="bob"),
+            None,
+            "QueryBatch.teacher 'bob' is not 'alice'",
+        ),
+        (batch(query()), "swarm/s1/query/alice/r2", "QueryBatch.robot 'r1' disagrees"),
+    ],
+)
+def test_a_query_batch_whose_envelope_section_7_refuses_is_refused_whole(net, msg, key, why):
+    net.put(msg, key)
+    assert net.node.poll(0) == 0
+    assert net.answers == [] and net.node.n_rejected == 1 and why in net.node.last_error
+    net.put(batch(query()))  # nothing was remembered: the same query, properly sent, is answered
+    assert net.node.poll(0) == 1
+
+
+def _raw(msg):
+    import msgspec
+
+    return msgspec.msgpack.decode(encode(msg))
+
+
+@pytest.mark.parametrize(
+    ("mutate", "why"),
+    [
+        (lambda m: m["queries"][1].update(robot="r2"), "every Query of the batch must be between"),
+        (lambda m: m["queries"][1].update(query_id="q0-0"), "repeats query_id 'q0-0'"),
+        (lambda m: m["queries"][0]["a"]["descriptor"].__setitem__(0, float("inf")), "finite"),
+        (lambda m: m["queries"][0].update(kind="answer"), "invalid query_batch message"),
+        (lambda m: m.update(queries=[]), "got length 0"),
+    ],
+)
+def test_a_malformed_query_batch_is_refused_whole(net, mutate, why):
+    import msgspec
+
+    m = _raw(batch(query(), query(qid="q0-1")))
+    mutate(m)
+    net.put(msgspec.msgpack.encode(m))
+    assert net.node.poll(0) == 0
+    assert net.answers == [] and net.node.rejected == {"r1": 1} and why in net.node.last_error
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data())
+def test_mutated_query_batches_never_crash_and_every_query_is_counted(net, data):
+    payload = bytearray(encode(batch(query(qid="b0"), query(qid="b1", a=BAD, b=GOOD))))
+    for _ in range(data.draw(st.integers(1, 2))):
+        i = data.draw(st.integers(0, len(payload) - 1))
+        payload[i] ^= data.draw(st.integers(1, 255))
+    before = net.node.n_rejected + net.node.answered
+    sent_before = len(net.answers)
+    net.put(bytes(payload))
+    net.node.poll(0)
+    # rejected whole (1), or each of its (up to 2) queries answered or rejected
+    assert 1 <= net.node.n_rejected + net.node.answered - before <= 2
+    assert len(net.answers) - sent_before <= 1
+    assert net.teacher_bus.callback_errors == 0 and net.robot_bus.callback_errors == 0
+
+
+def test_a_teacher_quitting_mid_batch_still_sends_the_verdicts_it_gave():
+    hub = InMemoryHub()
+    tb, rb = InMemoryBus(hub), InMemoryBus(hub)
+    got = []
+    rb.subscribe("swarm/s1/answer/r1/*", lambda k, p: got.append(decode(p, AnswerBatch)))
+    lines = iter(["a", "q"])
+    human = HumanTeacher("alice", read=lambda prompt: next(lines), write=lambda s: None)
+    node = TeacherNode(tb, S, human, clock=lambda: 1001.0).start()
+    try:
+        rb.publish(keys.query(S, "alice", "r1"), encode(batch(query(), query(qid="q0-1"))))
+        with pytest.raises(TeacherQuit):
+            node.poll(0)
+        ((sent,),) = [b.answers for b in got]
+        assert (sent.query_id, sent.verdict) == ("q0-0", "a") and node.answered == 1
+    finally:
+        node.stop()
+        tb.close()
+        rb.close()

@@ -11,12 +11,15 @@ from tools.bench_protocol import bench_gossip, bench_latency, bench_throughput
 def test_latency_measures_both_paths():
     res = bench_latency(n=20)
     assert res["nodes_round_trip"]["n"] == 20 and res["raw_ping_pong"]["n"] == 20
+    assert res["nodes_round_trip_to_step_end"]["n"] == 20
     assert res["ratio_p50"] > 0
 
 
 @pytest.mark.timeout(60)
-def test_throughput_loses_nothing():
-    res = bench_throughput(robots=4, teachers=2, seconds=0.5, max_open=2)
+@pytest.mark.parametrize("batch", [True, False])
+def test_throughput_loses_nothing(batch):
+    res = bench_throughput(robots=4, teachers=2, seconds=0.5, max_open=2, batch=batch)
+    assert res["batch"] is batch
     assert res["answered"] > 0 and res["answered"] == res["stored"]
     assert res["lost"] == 0 and res["rejected"] == 0
     assert res["sent"] == res["answered"] + res["reassigned"] + res["open_at_end"]
