@@ -209,20 +209,35 @@ def diagnose_run(
     teacher: str = "oracle",
     descriptor: str = "sensorimotor",
     params: dict | None = None,
+    scenario_overrides: dict | None = None,
+    occupancy_bins: tuple[int, int] = (8, 6),
 ) -> dict:
     """One instrumented run (stops at the goal). Returns the queries to goal, the final hidden
-    utility, the challengers' wins, and the medians of the per-generation measurements."""
+    utility, the challengers' wins, and the medians of the per-generation measurements.
+    ``scenario_overrides`` are scenario fields (e.g. ``{"horizon": 600}``)."""
     if arm not in ARMS:
         raise ValueError(f"unknown arm {arm!r}; expected one of {ARMS}")
     lrn = InstrumentedAPRIL(
         oracle_acquisition=arm == "oracle-acquisition",
         **{"active": arm != "ppl", **(params or {})},
     )
-    r = learn(scenario, lrn, teacher, queries, seed, stop_at_goal=True, descriptor=descriptor)
+    sc = scenarios.get(scenario, **(scenario_overrides or {}))
+    r = learn(
+        sc,
+        lrn,
+        teacher,
+        queries,
+        seed,
+        stop_at_goal=True,
+        descriptor=descriptor,
+        occupancy_bins=tuple(occupancy_bins),
+    )
     return {
         "scenario": r.scenario,
         "arm": arm,
         "descriptor": descriptor,
+        "params": params or {},
+        "scenario_overrides": scenario_overrides or {},
         "teacher": teacher,
         "seed": seed,
         "queries": len(r.verdicts),
@@ -265,6 +280,10 @@ def main(argv: list[str] | None = None) -> int:
         default={},
         help="APRIL hyperparameters as JSON, e.g. '{\"C\": 100}'",
     )
+    r.add_argument(
+        "--scenario-overrides", type=json.loads, default={}, help="e.g. '{\"horizon\": 600}'"
+    )
+    r.add_argument("--occupancy-bins", nargs=2, type=int, default=[8, 6])
     a = p.parse_args(argv)
     if a.cmd == "ceiling":
         rows = []
@@ -290,7 +309,17 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for arm in a.arms:
         for seed in a.seeds:
-            row = diagnose_run(a.scenario, arm, seed, a.queries, a.teacher, a.descriptor, a.params)
+            row = diagnose_run(
+                a.scenario,
+                arm,
+                seed,
+                a.queries,
+                a.teacher,
+                a.descriptor,
+                a.params,
+                a.scenario_overrides,
+                tuple(a.occupancy_bins),
+            )
             print(json.dumps(row), flush=True)
             rows.append(row)
     print(

@@ -138,6 +138,7 @@ def learn(
     stop_at_goal: bool = False,
     progress: Callable[[int, LearnResult], None] | None = None,
     descriptor: str = "sensorimotor",
+    occupancy_bins: tuple[int, int] = (8, 6),
 ) -> LearnResult:
     """Run ``queries`` query/answer rounds of a learner against a simulated teacher.
 
@@ -152,6 +153,7 @@ def learn(
         stop_at_goal: stop as soon as the best policy meets the goal.
         progress: called after each answer with (query count, partial result).
         descriptor: the behavioral descriptor (``PolicySearchProblem.descriptor``).
+        occupancy_bins: grid of the occupancy histogram (``PolicySearchProblem.occupancy_bins``).
     """
     if not isinstance(queries, int) or queries < 1:
         raise ValueError(f"queries must be an integer >= 1, got {queries!r}")
@@ -160,7 +162,9 @@ def learn(
     sim = make_teacher(
         teacher, sc, seed=int(np.random.SeedSequence([seed, 2]).generate_state(1)[0])
     )
-    problem = PolicySearchProblem(sc, seed=seed, codebook=codebook, descriptor=descriptor)
+    problem = PolicySearchProblem(
+        sc, seed=seed, codebook=codebook, descriptor=descriptor, occupancy_bins=occupancy_bins
+    )
     lrn.start(problem, np.random.default_rng([seed, 1]))
     res = LearnResult(sc.name, lrn.name, teacher, seed, queries)
     res.teacher_id = sim.teacher_id
