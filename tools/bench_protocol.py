@@ -297,8 +297,10 @@ def bench_gossip(
 ) -> dict[str, Any]:
     """Queries per robot to reach the goal, with and without gossip (in-memory bus).
 
-    A robot that never reaches the goal within ``queries`` counts as ``queries + 1`` in the
-    mean (a censored value: the mean is then a lower bound), and is reported separately.
+    A robot that never reaches the goal within ``queries`` counts as ``queries + 1`` (a censored
+    value: the mean is then a lower bound; the median is exact while fewer than half are
+    censored), and is reported separately. ``queries_to_goal`` lists every robot's value, seed by
+    seed and robot by robot in the same order in both arms (paired comparisons).
     """
     out: dict[str, Any] = {
         "measurement": "gossip",
@@ -350,6 +352,8 @@ def bench_gossip(
                     reached.append(queries + 1)
         a = np.asarray(reached, dtype=float)
         out["with_gossip" if gossip else "without_gossip"] = {
+            "queries_to_goal": [int(v) for v in a],
+            "median_queries_to_goal": float(np.median(a)),
             "mean_queries_to_goal": float(a.mean()),
             "standard_error": float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else 0.0,
             "robots_never_reaching_goal": censored,

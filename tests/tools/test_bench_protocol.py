@@ -31,3 +31,7 @@ def test_gossip_reports_both_arms():
     for arm in ("with_gossip", "without_gossip"):
         assert res[arm]["robot_runs"] == 2
         assert 1 <= res[arm]["mean_queries_to_goal"] <= 3
+        q = res[arm]["queries_to_goal"]
+        assert len(q) == 2 and all(1 <= v <= 3 for v in q)
+        assert res[arm]["median_queries_to_goal"] == sorted(q)[0] / 2 + sorted(q)[1] / 2
+        assert res[arm]["robots_never_reaching_goal"] == sum(v == 3 for v in q)
