@@ -2,22 +2,29 @@
 
 A pool of 1 expert + 3 novices + 1 random teacher (``teachers.competence`` levels: delta = 5 % and
 50 % of the utility range, and coin flips) teaches one robot (``swarm.learners.multi_teacher``).
-Arms:
+Every arm is IBPS; "v2" is the competence estimation of this version (leave-one-out re-scoring,
+``incumbent=--incumbent``, default ``"trusted"``), "v1" the previous defaults. Arms:
 
-- ``select``: IBPS with competence estimation chooses the teacher (Thompson sampling on expected
-  information per query);
-- ``round-robin``: IBPS with competence estimation, teachers in turn;
-- ``best-only``: IBPS asks only the expert (an oracle on who is best; the upper reference);
-- ``round-robin-naive``: IBPS without competence estimation, teachers in turn: every answer,
-  the random teacher's included, is taken under the ``M_A`` model (shows what the competence
-  model protects against).
+- ``select``: v2, the learner chooses the teacher (forced exploration: 2 answers per teacher,
+  then Thompson sampling on expected information per query) and spends ``--calibration`` of the
+  answers on calibration queries (an answered pair sent to another teacher);
+- ``select-v1``: v1 (refresh without leave-one-out, the verdict moves the best), Thompson
+  selection from the first query, no calibration: the previous version's ``select`` arm;
+- ``round-robin``: v2, teachers in turn, no calibration;
+- ``best-only``: v2, asks only the expert (an oracle on who is best; the upper reference);
+- ``round-robin-naive``: IBPS without competence estimation, teachers in turn, the verdict moves
+  the best: every answer, the random teacher's included, is taken under the ``M_A`` model (shows
+  what the competence model protects against).
 
-Prints, per arm, the median (quartiles) of queries to goal (censored runs count as budget + 1),
-of the final true utility, the share of queries sent to each kind of teacher, the measured error
-rate of the answers received, and the query after which the competence ranking is correct for
-good (expert above every novice above the random teacher; None if not correct at the end).
+Every answer (calibration answers included) counts against ``--queries``. Prints, per arm, the
+median (quartiles) of answers to goal (censored runs count as budget + 1), of the final true
+utility, the runs that reached the goal and lost it again by the end, the share of answers from
+each kind of teacher, the measured error rate of the answers received, and for the competence
+estimates the answer after which, for good (to the end of the run; budget + 1 if not at the end):
+the whole ranking is correct (expert above every novice above the random teacher), the expert is
+ranked first, the random teacher is ranked last; and the final ``p_random`` of each kind.
 
-    python tools/bench_teacher_selection.py --seeds 5 --queries 40 --jobs 2 --out /tmp/teachsel
+    python tools/bench_teacher_selection.py --scenario arena --seeds 5 --queries 50 --jobs 1
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-ARMS = ("select", "round-robin", "best-only", "round-robin-naive")
+ARMS = ("select", "select-v1", "round-robin", "best-only", "round-robin-naive")
 
 
 @dataclass(frozen=True)
@@ -52,8 +59,10 @@ class Args:
     """particles of the IBPS posterior"""
     M: float = 0.5
     """M_A as a fraction of the learner's utility range (the prior on every teacher's delta)"""
-    refresh: bool = True
-    """IBPSLearner.refresh: re-score past answers under the current belief"""
+    calibration: float = 0.2
+    """share of the answers spent on calibration queries in the select arm"""
+    incumbent: str = "trusted"
+    """IBPSLearner.incumbent of the v2 arms"""
     jobs: int = 2
     """worker processes"""
     out: str = "/tmp/bench_teacher_selection"
@@ -79,9 +88,24 @@ def ranking_correct(competence: dict, ids: list[str], order: list[float]) -> boo
     return True
 
 
-def rank_settled(competence: list[dict], ids: list[str], order: list[float]) -> int | None:
-    """First query after which the ranking stays correct to the end (None if wrong at the end)."""
-    ok = [ranking_correct(c, ids, order) for c in competence]
+def first_ranked(competence: dict, ids: list[str], order: list[float], best: bool) -> bool:
+    """Whether the truly best (``best``) or worst teacher has the strictly largest (smallest)
+    competence estimate."""
+    if any(t not in competence for t in ids):
+        return False
+    key = min(order) if best else max(order)
+    sign = 1.0 if best else -1.0
+    return all(
+        sign * (competence[ti] - competence[tj]) > 0
+        for ti, oi in zip(ids, order, strict=True)
+        if oi == key
+        for tj, oj in zip(ids, order, strict=True)
+        if oj != key
+    )
+
+
+def settled(ok: list[bool]) -> int | None:
+    """First answer (1-based) after which ``ok`` stays True to the end (None if False at the end)."""
     if not ok or not ok[-1]:
         return None
     q = len(ok)
@@ -90,28 +114,54 @@ def rank_settled(competence: list[dict], ids: list[str], order: list[float]) -> 
     return q + 1
 
 
+def rank_settled(competence: list[dict], ids: list[str], order: list[float]) -> int | None:
+    """First answer after which the ranking stays correct to the end (None if wrong at the end)."""
+    return settled([ranking_correct(c, ids, order) for c in competence])
+
+
+def learner_params(args: Args, arm: str) -> dict:
+    """IBPSLearner hyperparameters of an arm (module docstring)."""
+    base = {"n_particles": args.particles, "M": args.M}
+    if arm == "round-robin-naive":
+        return {**base, "competence": False}
+    if arm == "select-v1":
+        return base
+    v2 = {"leave_one_out": True, "incumbent": args.incumbent}
+    if arm == "select":
+        return {**base, **v2, "min_answers": 2, "calibration": args.calibration}
+    return {**base, **v2}
+
+
 def _one(job: tuple[Args, str, int]) -> dict:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from swarm.learners.ibps_learner import IBPSLearner
     from swarm.learners.multi_teacher import learn_multi
 
     args, arm, seed = job
-    learner = IBPSLearner(
-        n_particles=args.particles,
-        M=args.M,
-        competence=arm != "round-robin-naive",
-        refresh=args.refresh,
+    learner = IBPSLearner(**learner_params(args, arm))
+    selection = {"select": "learner", "select-v1": "learner", "best-only": "fixed"}.get(
+        arm, "round-robin"
     )
-    selection = {"select": "learner", "best-only": "fixed"}.get(arm, "round-robin")
     t0 = time.perf_counter()
     r = learn_multi(args.scenario, learner, args.teachers, args.queries, seed, selection=selection)
     d = r.to_dict()
     d["arm"] = arm
     d["wall_seconds"] = time.perf_counter() - t0
-    d["rank_settled"] = (
-        rank_settled(r.competence, r.teacher_ids, true_order(args.teachers))
-        if arm != "round-robin-naive"
-        else None
+    order = true_order(args.teachers)
+    aware = arm != "round-robin-naive"
+    ids = r.teacher_ids
+    d["rank_settled"] = rank_settled(r.competence, ids, order) if aware else None
+    d["expert_top_settled"] = (
+        settled([first_ranked(c, ids, order, True) for c in r.competence]) if aware else None
+    )
+    d["random_last_settled"] = (
+        settled([first_ranked(c, ids, order, False) for c in r.competence]) if aware else None
+    )
+    d["goal_lost"] = r.queries_to_goal is not None and not r.goal_met[-1]
+    print(
+        f"{arm} seed {seed}: to goal {r.queries_to_goal}, final {r.true_utility[-1]:.3g}, "
+        f"{d['wall_seconds']:.0f} s",
+        flush=True,
     )
     return d
 
@@ -133,21 +183,36 @@ def summarize(args: Args, runs: list[dict]) -> list[dict]:
         for k in kinds:
             ids = [t for t, s in zip(rs[0]["teacher_ids"], args.teachers, strict=True) if s == k]
             share[k] = float(np.mean([np.mean([a in ids for a in r["asked"]]) for r in rs]))
-        settled = [r["rank_settled"] for r in rs]
+        aware = arm != "round-robin-naive"
+
+        def when(key: str, rs: list[dict] = rs, aware: bool = aware) -> dict | None:
+            if not aware:
+                return None
+            v = [r[key] for r in rs]
+            med = float(np.median([x if x is not None else args.queries + 1 for x in v]))
+            return {"median": med, "per_seed": v}
+
+        p_final = {}
+        for k in kinds:
+            ids = [t for t, s in zip(rs[0]["teacher_ids"], args.teachers, strict=True) if s == k]
+            vals = [r["p_random"][-1].get(t) for r in rs for t in ids] if aware else []
+            vals = [v for v in vals if v is not None]
+            p_final[k] = float(np.median(vals)) if vals else None
         rows.append(
             {
                 "arm": arm,
                 "queries_to_goal": _quart(qtg),
+                "per_seed": [r["queries_to_goal"] for r in rs],
                 "reached": sum(r["queries_to_goal"] is not None for r in rs),
+                "goal_lost": sum(r["goal_lost"] for r in rs),
                 "final_utility": _quart([r["true_utility"][-1] for r in rs]),
                 "error_rate": _quart([r["teacher_error_rate"] for r in rs]),
                 "share": share,
-                "rank_settled": settled,
-                "rank_settled_median": (
-                    float(np.median([s if s is not None else args.queries + 1 for s in settled]))
-                    if arm != "round-robin-naive"
-                    else None
-                ),
+                "calibration_share": float(np.mean([np.mean(r["calibration"]) for r in rs])),
+                "rank_settled": when("rank_settled"),
+                "expert_top_settled": when("expert_top_settled"),
+                "random_last_settled": when("random_last_settled"),
+                "p_random_final": p_final,
                 "runs": len(rs),
             }
         )
@@ -184,7 +249,8 @@ if __name__ == "__main__":
     p.add_argument("--queries", type=int, default=d.queries)
     p.add_argument("--particles", type=int, default=d.particles)
     p.add_argument("--M", type=float, default=d.M)
-    p.add_argument("--no-refresh", action="store_true", help="IBPSLearner(refresh=False)")
+    p.add_argument("--calibration", type=float, default=d.calibration)
+    p.add_argument("--incumbent", default=d.incumbent, choices=("trusted", "gated", "posterior"))
     p.add_argument("--jobs", type=int, default=d.jobs)
     p.add_argument("--out", default=d.out)
     a = p.parse_args()
@@ -197,7 +263,8 @@ if __name__ == "__main__":
             a.queries,
             a.particles,
             a.M,
-            not a.no_refresh,
+            a.calibration,
+            a.incumbent,
             a.jobs,
             a.out,
         )

@@ -20,7 +20,11 @@ seed's second option: the teacher's delta may drift).
 
 Call :meth:`CompetenceEstimator.refresh` once per iteration to re-evaluate all of a teacher's past
 answers under the current belief (early answers, judged against a vague belief, otherwise keep
-looking noisy). Deltas are in the belief's utility units (see "Scale" in
+looking noisy). With ``leave_one_out=True`` each answer is judged by the belief with that answer
+divided out (its cavity), so no answer explains itself; on a pair several teachers answered this
+scores each teacher by its agreement with the others (Dawid-Skene-like, with the belief as the
+prior on the latent truth). :meth:`CompetenceEstimator.competence_information` is the expected
+information an answer gives about a teacher's error model: it picks calibration queries. Deltas are in the belief's utility units (see "Scale" in
 :mod:`swarm.learners.ibps`): a sphere prior keeps them comparable.
 
 Call :meth:`CompetenceEstimator.observe` with the belief *before* the answer is added to it:
@@ -124,6 +128,27 @@ def _binary_entropy(p: np.ndarray) -> np.ndarray:
     p = np.clip(p, 1e-300, 1.0)
     q = np.clip(1.0 - p, 1e-300, 1.0)
     return -(p * np.log(p) + q * np.log(q))
+
+
+def _cavity_weights(log_w: np.ndarray, p_a: np.ndarray, verdict: str, floor: float) -> np.ndarray:
+    """Particle weights with one answer's likelihood divided out (normalized).
+
+    Args:
+        log_w: ``(N,)`` log weights of the belief holding the answer.
+        p_a: ``(N,)`` ``P(a | z_i)`` under the model the answer is held under.
+        verdict: ``a``, ``b`` or ``tie`` (half a vote each way, as in IBPS).
+        floor: the belief's likelihood floor.
+    """
+    if verdict == "a":
+        ll = np.log(np.maximum(p_a, floor))
+    elif verdict == "b":
+        ll = np.log(np.maximum(1.0 - p_a, floor))
+    else:
+        ll = 0.5 * (np.log(np.maximum(p_a, floor)) + np.log(np.maximum(1.0 - p_a, floor)))
+    lw = log_w - ll
+    lw = lw - np.max(lw)
+    w = np.exp(lw)
+    return w / w.sum()
 
 
 class CompetenceEstimator:
@@ -289,7 +314,7 @@ class CompetenceEstimator:
         self.history_[teacher].append(record)
         return self
 
-    def refresh(self, belief: IBPS) -> CompetenceEstimator:
+    def refresh(self, belief: IBPS, leave_one_out: bool = False) -> CompetenceEstimator:
         """Re-evaluate every recorded pair under the learner's *current* belief.
 
         Incremental evidence is computed with the belief at the time of each answer, and early
@@ -298,11 +323,26 @@ class CompetenceEstimator:
         that, for ``O(answers * N log N)``. Evidence given by :meth:`observe_utilities` is kept
         as it was.
 
-        Note: the current belief already contains these answers, which makes every teacher look a
-        little more consistent than it is (every teacher is affected; the tests' rankings held).
+        The current belief already contains these answers. With ``leave_one_out=False`` each
+        answer is judged by a belief that it helped form, which makes every teacher look more
+        consistent than it is, and a coin-flipping teacher of a young belief look competent (its
+        answers explain themselves). With ``leave_one_out=True`` each answer is judged by the
+        *cavity* belief, the current particles with that answer's own likelihood divided out
+        (importance weights ``w_i / P(verdict | z_i)`` under the teacher's current response
+        model, the one the belief holds it under): the answer is scored by how well the *other*
+        answers, this teacher's and the other teachers', predict it. On a pair several teachers
+        answered this is a Dawid-Skene-style agreement score: each teacher is judged against the
+        other teachers' answers on the same pair (weighed by their competence) and against the
+        belief formed by everything else.
+
+        The cavity is exact when the belief holds each teacher's answers under that teacher's
+        current :meth:`response_model` (``IBPSLearner`` re-weights its particles to these models
+        before calling this); otherwise the division leaves part of the answer in.
 
         Args:
-            belief: the learner's posterior.
+            belief: the learner's posterior, holding every recorded pair answer (for
+                ``leave_one_out``).
+            leave_one_out: judge each answer by the belief without it (see above).
 
         Returns:
             self.
@@ -310,13 +350,20 @@ class CompetenceEstimator:
         self._setup()
         _check_belief(belief)
         weights = belief.weights_
+        log_w = np.log(np.maximum(weights, 1e-300))
+        models = {t: self.response_model(t) for t in self.history_} if leave_one_out else {}
+        floor = float(belief.likelihood_floor)
         for teacher, records in self.history_.items():
             total = np.zeros(self.grid_.size + 1)
             for diff, payload in records:
                 if diff is None:
                     ll = payload
                 else:
-                    ll = self._verdict_loglik(belief.particles_ @ diff, weights, payload)
+                    z = belief.particles_ @ diff
+                    w = weights
+                    if leave_one_out:
+                        w = _cavity_weights(log_w, models[teacher].prob(z), payload, floor)
+                    ll = self._verdict_loglik(z, w, payload)
                 total = float(self.decay) * total + ll
             self.loglik_[teacher] = total
         return self
@@ -412,6 +459,41 @@ class CompetenceEstimator:
         w = belief.weights_
         gain = _binary_entropy(w @ f) - w @ _binary_entropy(f)
         return np.maximum(gain, 0.0)
+
+    def competence_information(
+        self, teacher: Hashable, belief: IBPS, phi_a: Any, phi_b: Any
+    ) -> np.ndarray:
+        """Expected information about ``teacher``'s error model from its answer, in nats.
+
+        The mutual information between the teacher's (binary) answer and its hypothesis ``h``
+        (a grid delta or "random"): ``I = H(sum_h p(h) P(a | h)) - sum_h p(h) H(P(a | h))`` with
+        ``P(a | h) = E_w[P_N(z_w | h)]`` under the belief (exactly, as in :meth:`observe`). It is
+        large on pairs whose outcome the belief (holding the other teachers' answers) predicts
+        well while the hypotheses of this teacher predict it differently: the calibration queries
+        worth asking. 0 for a pair the belief has no opinion on, or for a teacher whose posterior
+        is a single hypothesis.
+
+        Args:
+            teacher: teacher id (an unseen teacher is judged by the prior).
+            belief: the learner's :class:`IBPS` posterior.
+            phi_a: ``(k, d)`` or ``(d,)``.
+            phi_b: ``(k, d)`` or ``(d,)``.
+
+        Returns:
+            ``(k,)`` information gains, ``>= 0``.
+        """
+        self._setup()
+        _check_belief(belief)
+        ua, ub = belief._pair_utilities(phi_a, phi_b)
+        z = ua - ub  # (N, k)
+        post = self.hypothesis_posterior(teacher)
+        w = belief.weights_
+        out = np.empty(z.shape[1])
+        for j in range(z.shape[1]):
+            p_a = np.append(expected_piecewise_likelihood(z[:, j], w, self.grid_), 0.5)
+            gain = _binary_entropy(np.array([post @ p_a]))[0] - post @ _binary_entropy(p_a)
+            out[j] = max(float(gain), 0.0)
+        return out
 
     def select_teacher(
         self, belief: IBPS, phi_a: Any, phi_b: Any, teachers: Iterable[Hashable] | None = None

@@ -44,7 +44,18 @@ from its posterior, and the pair's expected information about ``w`` under that h
 sampled information is asked. Unseen or uncertain teachers are thus explored, a teacher judged
 random is asked only while it could still be competent, and among competent teachers the one most
 informative *for this pair* is chosen. ``teacher_selection="greedy"`` uses the posterior-mean
-model instead (no exploration).
+model instead (no exploration). With ``min_answers = k`` every teacher is first asked ``k`` times
+(forced exploration).
+
+Calibration (``calibration > 0``, :meth:`IBPSLearner.calibration_query` /
+:meth:`IBPSLearner.tell_calibration`): a share of the answers is spent on sending an already
+answered pair to another teacher, the (pair, teacher) of largest expected information about that
+teacher's error model. With ``leave_one_out=True`` the competence re-scoring judges each answer
+by the belief without it, so on such a pair each teacher is judged by its agreement with the
+others. ``incumbent="gated"`` moves the current best only when the posterior (not the last
+verdict) says the other policy of the answered pair is better. The harness
+(:func:`swarm.learners.multi_teacher.learn_multi`) drives calibration; the robot node does not
+(yet).
 """
 
 from __future__ import annotations
@@ -55,7 +66,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from swarm.learners.base import PreferenceLearner
+from swarm.learners.base import VERDICTS, PreferenceLearner
 from swarm.learners.competence import CompetenceEstimator
 from swarm.learners.ibps import IBPS, DeltaMixtureModel, ResponseModel
 from swarm.learners.problem import Candidate
@@ -65,6 +76,9 @@ __all__ = ["IBPSLearner", "utility_range"]
 
 _SELECTIONS = ("thompson", "greedy")
 _ACQUISITIONS = ("epu", "eus")
+_INCUMBENTS = ("verdict", "trusted", "gated", "posterior")
+# Calibration candidates: the most recent answered pairs (bounds the cost of a calibration choice).
+_CALIBRATION_WINDOW = 60
 
 
 def _binary_entropy(p: np.ndarray) -> np.ndarray:
@@ -109,6 +123,22 @@ class IBPSLearner(PreferenceLearner):
         refresh: after each answer, re-score every past answer under the new belief (True) or
             keep the prequential evidence, each answer scored against the belief before it
             (False; the belief then never judges answers it was fitted on).
+        leave_one_out: with ``refresh``, score each answer against the belief with that answer
+            divided out (:meth:`CompetenceEstimator.refresh`), so no answer explains itself.
+        incumbent: ``"verdict"``: the challenger becomes the current best when a teacher prefers
+            it (APRIL's rule, the base class's); ``"trusted"``: the same, unless the answering
+            teacher is judged random (``p_random >= 1/2`` after its answer), whose "a" then
+            leaves the best in place; ``"gated"``: after an answer about a pair holding
+            the current best, the other policy becomes the best iff its posterior mean utility
+            (after the update) is larger, so an answer moves the best only as far as it moves
+            the posterior (one from a teacher judged random, against the other answers, cannot);
+            ``"posterior"``: after every answer the best is the shown policy of largest posterior
+            mean utility.
+        min_answers: forced exploration: :meth:`select_teacher` first asks every candidate
+            teacher this many times (the least asked first), then selects.
+        calibration: fraction of all answers spent on calibration queries
+            (:meth:`calibration_query`: an already answered pair sent to another teacher); 0
+            disables them.
 
     Attributes (after ``start``):
         posterior_: the :class:`IBPS` particle posterior.
@@ -117,7 +147,10 @@ class IBPSLearner(PreferenceLearner):
         competence_: dict teacher -> expected accuracy on a gap uniform on ``[0, M_A]``.
         p_random_: dict teacher -> posterior probability of answering at random.
         delta_: dict teacher -> posterior mean delta given not random, as a fraction of ``range_``.
-        answers_: dict teacher -> answers received (skips included).
+        answers_: dict teacher -> answers received (skips included; calibration answers included).
+        n_calibrations_: calibration answers received.
+        calibration_pending_: the ``(teacher, a, b)`` calibration query awaiting its answer, or
+            None.
     """
 
     name = "ibps"
@@ -136,6 +169,10 @@ class IBPSLearner(PreferenceLearner):
         teacher_selection: str = "thompson",
         acquisition: str = "epu",
         refresh: bool = True,
+        leave_one_out: bool = False,
+        incumbent: str = "verdict",
+        min_answers: int = 0,
+        calibration: float = 0.0,
     ) -> None:
         self.n_particles = n_particles
         self.M = M
@@ -149,6 +186,10 @@ class IBPSLearner(PreferenceLearner):
         self.teacher_selection = teacher_selection
         self.acquisition = acquisition
         self.refresh = refresh
+        self.leave_one_out = leave_one_out
+        self.incumbent = incumbent
+        self.min_answers = min_answers
+        self.calibration = calibration
 
     # ---------------------------------------------------------------- state
 
@@ -170,6 +211,14 @@ class IBPSLearner(PreferenceLearner):
             raise ValueError(
                 f"acquisition must be one of {_ACQUISITIONS}, got {self.acquisition!r}"
             )
+        if self.incumbent not in _INCUMBENTS:
+            raise ValueError(f"incumbent must be one of {_INCUMBENTS}, got {self.incumbent!r}")
+        m = self.min_answers
+        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
+            raise ValueError(f"min_answers must be an integer >= 0, got {m!r}")
+        c = self.calibration
+        if isinstance(c, bool) or not isinstance(c, int | float) or not (0.0 <= c < 1.0):
+            raise ValueError(f"calibration must be a number in [0, 1), got {c!r}")
         d = self.problem_.descriptor_dim
         seed = int(self.rng_.integers(0, 2**63 - 1))
         probe = IBPS(n_particles=self.n_particles, prior="sphere", random_state=seed)
@@ -195,8 +244,16 @@ class IBPSLearner(PreferenceLearner):
         self.p_random_: dict[str, float] = {}
         self.delta_: dict[str, float] = {}
         self.answers_: dict[str, int] = {}
+        self.n_calibrations_ = 0
+        self.calibration_pending_: tuple[str, Candidate, Candidate] | None = None
+        self._calibration_item = -1
         # teacher of each constraint held by the posterior, in order
         self._constraint_teachers: list[str] = []
+        # archive index -> the shown candidate (policies with a controller)
+        self._shown: dict[int, Candidate] = {}
+        # answered pairs: (archive index of a, of b) and the teachers that answered each
+        self._items: list[tuple[int, int]] = []
+        self._item_teachers: list[set[str]] = []
 
     # ---------------------------------------------------------------- querying
 
@@ -244,14 +301,15 @@ class IBPSLearner(PreferenceLearner):
             incumbent: the second.
 
         Returns:
-            One of ``teachers``. Without competence estimation, the least asked one (round robin).
+            One of ``teachers``. Without competence estimation, or while some teacher has fewer
+            than ``min_answers`` answers, the least asked one (the first of equals: round robin).
         """
         self._check_started()
         ids = list(teachers)
         if not ids:
             raise ValueError("select_teacher needs at least one teacher, got none")
-        if self.competence_estimator_ is None:
-            counts = [self.answers_.get(t, 0) for t in ids]
+        counts = [self.answers_.get(t, 0) for t in ids]
+        if self.competence_estimator_ is None or min(counts) < self.min_answers:
             return ids[int(np.argmin(counts))]
         est = self.competence_estimator_
         ua, ub = self.posterior_._pair_utilities(challenger.phi, incumbent.phi)
@@ -283,29 +341,166 @@ class IBPSLearner(PreferenceLearner):
         """
         self._check_started()
         pair = self.pending_
+        before = self.best_index_
         super().tell(verdict, teacher, weight)  # validates the verdict and the pending query
         challenger, incumbent = pair  # type: ignore[misc]
-        t0 = time.perf_counter()
+        ci = len(self.archive_) - 1  # the base class just added the challenger
+        self._shown[ci] = challenger
+        self._shown[before] = incumbent  # type: ignore[index]
+        self._items.append((ci, before))  # type: ignore[arg-type]
+        self._item_teachers.append({str(teacher)})
         tid = str(teacher)
+        self._learn((ci, before), verdict, tid)  # type: ignore[arg-type]
+        est = self.competence_estimator_
+        if (
+            self.incumbent == "trusted"
+            and self.best_index_ != before
+            and est is not None
+            and est.p_random(tid) >= 0.5
+        ):
+            self.best_, self.best_index_ = incumbent, before
+            self.archive_.set_best(before)
+        return self
+
+    def _learn(self, pair: tuple[int, int], verdict: str, tid: str) -> None:
+        """Competence evidence, posterior update, re-scoring and re-weighting for one answer.
+
+        Args:
+            pair: archive indices ``(a, b)`` of the pair answered (``a`` is the first policy).
+            verdict: the answer.
+            tid: the teacher's id.
+        """
+        t0 = time.perf_counter()
+        phi_a, phi_b = self._shown[pair[0]].phi, self._shown[pair[1]].phi
         self.answers_[tid] = self.answers_.get(tid, 0) + 1
         est = self.competence_estimator_
         if est is not None:
-            est.observe(tid, self.posterior_, challenger.phi, incumbent.phi, verdict)
+            est.observe(tid, self.posterior_, phi_a, phi_b, verdict)
             model = est.response_model(tid) if tid in est.loglik_ else None
         else:
             model = None
         if verdict != "skip":
-            self.posterior_.update_answer(challenger.phi, incumbent.phi, verdict, model)
+            self.posterior_.update_answer(phi_a, phi_b, verdict, model)
             self._constraint_teachers.append(tid)
         if est is not None and est.teachers_:
             if self.refresh:
-                est.refresh(self.posterior_)
+                if self.leave_one_out:
+                    # the cavity divides each answer out under the model the belief holds it
+                    # under: bring every constraint to the teachers' current models first
+                    self._reweight()
+                est.refresh(self.posterior_, leave_one_out=self.leave_one_out)
             self._reweight()
             for t in est.teachers_:
                 self.competence_[t] = est.competence(t)
                 self.p_random_[t] = est.p_random(t)
                 self.delta_[t] = est.mean_delta(t) / self.range_
+        if self.incumbent in ("gated", "posterior"):
+            self._update_incumbent(pair)
         self.model_seconds_ += time.perf_counter() - t0
+
+    def _update_incumbent(self, pair: tuple[int, int]) -> None:
+        """Move the current best after an answer about ``pair`` (see ``incumbent``)."""
+        if self.incumbent == "gated":
+            if self.best_index_ not in pair:
+                return
+            idx = np.asarray(pair, dtype=np.int64)
+        else:
+            idx = np.fromiter(self._shown, dtype=np.int64)
+        eu = self.posterior_.expected_utility(self.archive_.descriptors[idx])
+        best = int(idx[int(np.argmax(eu))])
+        self.best_, self.best_index_ = self._shown[best], best
+        self.archive_.set_best(best)
+
+    # ---------------------------------------------------------------- calibration
+
+    def calibration_query(self, teachers: Sequence[str]) -> tuple[str, Candidate, Candidate] | None:
+        """A calibration query: an already answered pair and another teacher to ask about it.
+
+        Asked when calibration answers are fewer than ``calibration`` of all answers (counting
+        this one). Among the most recent answered pairs and the candidate teachers that have not
+        answered them, the one with the largest expected information about that teacher's error
+        model (:meth:`CompetenceEstimator.competence_information`: the belief holds the first
+        teachers' answers, so this is information from *agreement*). Record the answer with
+        :meth:`tell_calibration`; a pending calibration query is returned again until then.
+
+        Args:
+            teachers: candidate teacher ids.
+
+        Returns:
+            ``(teacher, a, b)`` or None (calibration off, not due, no candidate, or nothing to
+            learn: every information is 0).
+        """
+        self._check_started()
+        if self.calibration_pending_ is not None:
+            return self.calibration_pending_
+        est = self.competence_estimator_
+        ids = list(dict.fromkeys(str(t) for t in teachers))
+        total = sum(self.answers_.values())
+        due = (self.n_calibrations_ + 1) <= float(self.calibration) * (total + 1)
+        if est is None or not ids or not self._items or not due:
+            return None
+        start = max(0, len(self._items) - _CALIBRATION_WINDOW)
+        window = range(start, len(self._items))
+        desc = self.archive_.descriptors
+        best_gain, choice = 0.0, None
+        for t in ids:
+            ks = [k for k in window if t not in self._item_teachers[k]]
+            if not ks:
+                continue
+            a = desc[[self._items[k][0] for k in ks]]
+            b = desc[[self._items[k][1] for k in ks]]
+            gains = est.competence_information(t, self.posterior_, a, b)
+            j = int(np.argmax(gains))
+            if gains[j] > best_gain + 1e-12:
+                best_gain, choice = float(gains[j]), (t, ks[j])
+        if choice is None:
+            return None
+        t, k = choice
+        ia, ib = self._items[k]
+        self.calibration_pending_ = (t, self._shown[ia], self._shown[ib])
+        self._calibration_item = k
+        return self.calibration_pending_
+
+    def tell_calibration(self, verdict: str, teacher: str) -> IBPSLearner:
+        """Record the answer to the pending calibration query (``a`` prefers its first policy).
+
+        Like :meth:`tell`, but about an already shown pair: the constraint joins the archive and
+        the posterior, the current best moves only under ``incumbent="posterior"``.
+
+        Raises:
+            ValueError: on a bad verdict, no pending calibration query, or another teacher than
+                the one it was sent to.
+        """
+        self._check_started()
+        if verdict not in VERDICTS:
+            raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
+        pending = self.calibration_pending_
+        if pending is None:
+            raise ValueError("tell_calibration() without a pending calibration query")
+        tid, a, b = pending
+        if str(teacher) != tid:
+            raise ValueError(
+                f"the calibration query was sent to {tid!r}, got an answer of {teacher!r}"
+            )
+        self.calibration_pending_ = None
+        k = self._calibration_item
+        ia, ib = self._items[k]
+        self._item_teachers[k].add(tid)
+        if verdict == "a":
+            self.archive_.add_constraint(ia, ib, teacher=tid, update_best=False)
+        elif verdict == "b":
+            self.archive_.add_constraint(ib, ia, teacher=tid, update_best=False)
+        elif verdict == "tie":
+            self.archive_.add_tie(ia, ib, teacher=tid)
+        self.archive_.set_best(self.best_index_)
+        self.n_calibrations_ += 1
+        self._learn((ia, ib), verdict, tid)
+        return self
+
+    def cancel_calibration(self) -> IBPSLearner:
+        """Drop the pending calibration query (e.g. its teacher left); nothing is recorded."""
+        self._check_started()
+        self.calibration_pending_ = None
         return self
 
     def _reweight(self) -> None:

@@ -10,6 +10,13 @@ answered, a *teacher policy* picks whom to ask:
 - ``"fixed"``: always the teacher at index ``fixed_teacher`` (the "ask only the best teacher"
   baseline, when the caller knows which one that is).
 
+Calibration queries: under ``"learner"``, after each answer the harness asks the learner's
+``calibration_query(teachers)`` (when it has one, e.g.
+:meth:`swarm.learners.ibps_learner.IBPSLearner.calibration_query`) whether to send an already
+answered pair to another teacher; that teacher's verdict goes to ``tell_calibration``. Every
+answer, calibration answers included, counts against the budget ``queries`` and gets a record (so
+``queries_to_goal`` counts teacher answers).
+
 It records the same fields as :func:`swarm.learners.harness.learn` (true utility of the current
 best after each answer, the learner's estimate, goal met, verdicts, queries to goal; here
 ``teacher_error_rate`` is the error rate over all answers) plus which teacher was asked, each
@@ -64,7 +71,8 @@ class MultiLearnResult(LearnResult):
     Attributes:
         teacher_ids: the pool's ids, in the order of the specs.
         selection: the teacher policy used.
-        asked: the id of the teacher asked at each query.
+        asked: the id of the teacher asked at each query (each answer, calibration included).
+        calibration: per answer, whether it answered a calibration query.
         per_teacher: id -> that teacher's counters (``SimulatedTeacher.stats()``).
         competence: after each answer, id -> the learner's competence estimate (empty dicts when
             the learner has none).
@@ -74,6 +82,7 @@ class MultiLearnResult(LearnResult):
     teacher_ids: list[str] = field(default_factory=list)
     selection: str = "learner"
     asked: list[str] = field(default_factory=list)
+    calibration: list[bool] = field(default_factory=list)
     per_teacher: dict = field(default_factory=dict)
     competence: list[dict] = field(default_factory=list)
     p_random: list[dict] = field(default_factory=list)
@@ -103,7 +112,7 @@ def learn_multi(
         scenario: scenario name or config.
         learner: learner name or an unstarted learner.
         teachers: teacher specs (``teachers.parse_teacher_spec``), at least one.
-        queries: number of queries to ask, >= 1.
+        queries: number of answers to collect (queries and calibration queries), >= 1.
         seed: seeds the start poses, the learner and each teacher (each its own stream).
         selection: ``"learner"``, ``"round-robin"`` or ``"fixed"`` (module docstring).
         fixed_teacher: index of the teacher asked under ``"fixed"``.
@@ -147,8 +156,30 @@ def learn_multi(
     )
     t0 = time.perf_counter()
     n_errors = 0
-    for q in range(1, queries + 1):
+    calibrate = getattr(lrn, "calibration_query", None) if selection == "learner" else None
+
+    def record(tid: str, verdict: str, is_calibration: bool) -> bool:
+        """Append one answer's records; True when the run should stop."""
+        q = len(res.asked) + 1
+        best = lrn.best_.demo
+        res.asked.append(tid)
+        res.calibration.append(is_calibration)
+        res.verdicts.append(verdict)
+        res.true_utility.append(float(sc.utility(best)))
+        res.estimated_utility.append(lrn.estimated_utility(best.descriptor))
+        met = bool(sc.goal_met(best))
+        res.goal_met.append(met)
+        res._running_error.append(n_errors / q)
+        res.competence.append(dict(getattr(lrn, "competence_", {})))
+        res.p_random.append(dict(getattr(lrn, "p_random_", {})))
+        if met and res.queries_to_goal is None:
+            res.queries_to_goal = q
+        return (met and stop_at_goal) or q >= queries
+
+    done = False
+    while not done:
         challenger, incumbent = lrn.next_query()
+        q = len(res.asked) + 1
         if selection == "learner":
             tid = lrn.select_teacher(ids, challenger, incumbent)  # type: ignore[attr-defined]
             if tid not in sims:
@@ -162,20 +193,18 @@ def learn_multi(
         verdict = sim.judge(challenger.demo, incumbent.demo)
         n_errors += sim.n_errors - before
         lrn.tell(verdict, teacher=tid)
-        best = lrn.best_.demo
-        res.asked.append(tid)
-        res.verdicts.append(verdict)
-        res.true_utility.append(float(sc.utility(best)))
-        res.estimated_utility.append(lrn.estimated_utility(best.descriptor))
-        met = bool(sc.goal_met(best))
-        res.goal_met.append(met)
-        res._running_error.append(n_errors / q)
-        res.competence.append(dict(getattr(lrn, "competence_", {})))
-        res.p_random.append(dict(getattr(lrn, "p_random_", {})))
-        if met and res.queries_to_goal is None:
-            res.queries_to_goal = q
-        if met and stop_at_goal:
-            break
+        done = record(tid, verdict, False)
+        request = calibrate(ids) if calibrate is not None and not done else None
+        if request is not None:
+            tid, a, b = request
+            if tid not in sims:
+                raise ValueError(f"calibration_query returned {tid!r}, not one of {ids}")
+            sim = sims[tid]
+            before = sim.n_errors
+            verdict = sim.judge(a.demo, b.demo)
+            n_errors += sim.n_errors - before
+            lrn.tell_calibration(verdict, tid)  # type: ignore[attr-defined]
+            done = record(tid, verdict, True)
     res.seconds = time.perf_counter() - t0
     res.rollout_seconds = problem.rollout_seconds
     res.rollouts = problem.rollouts

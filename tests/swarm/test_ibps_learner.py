@@ -72,6 +72,9 @@ def test_init_stores_hyperparameters_only() -> None:
         ({"popsize": 1}, "popsize must be an integer >= 2, got 1"),
         ({"teacher_selection": "ucb"}, "teacher_selection must be one of"),
         ({"acquisition": "max"}, "acquisition must be one of"),
+        ({"incumbent": "best"}, "incumbent must be one of"),
+        ({"min_answers": -1}, "min_answers must be an integer >= 0, got -1"),
+        ({"calibration": 1.0}, "calibration must be a number in [0, 1), got 1.0"),
     ],
 )
 def test_bad_hyperparameters_are_rejected_at_start(kw: dict, msg: str) -> None:
@@ -223,3 +226,91 @@ def test_without_refresh_the_competence_evidence_is_prequential() -> None:
         a, b = with_refresh.next_query()
         with_refresh.tell(oracle(a, b), teacher="o")
     assert not np.allclose(with_refresh.competence_estimator_.loglik_["o"], total)
+
+
+def test_calibration_query_schedule_and_answer() -> None:
+    lrn = small(calibration=0.5).start(LinearProblem(), np.random.default_rng(9))
+    assert lrn.calibration_query(["x", "y"]) is None  # nothing answered yet
+    a, b = lrn.next_query()
+    lrn.tell(oracle(a, b), teacher="x")
+    best = lrn.best_
+    # due: 1 calibration <= 0.5 x 2 answers; the only answered pair, the only other teacher
+    request = lrn.calibration_query(["x", "y"])
+    assert request is not None and request[0] == "y"
+    assert request[1] is a and request[2] is b
+    assert lrn.calibration_query(["x", "y"]) is request  # pending until answered
+    with pytest.raises(ValueError, match=re.escape("was sent to 'y', got an answer of 'x'")):
+        lrn.tell_calibration("a", "x")
+    n_constraints = lrn.archive_.n_constraints
+    lrn.tell_calibration("b", "y")
+    assert lrn.n_calibrations_ == 1 and lrn.answers_ == {"x": 1, "y": 1}
+    assert lrn.archive_.n_constraints == n_constraints + 1
+    assert lrn.archive_.constraint_teachers[-1] == "y"
+    ci = len(lrn.archive_) - 1  # "b": the incumbent (index 0) is preferred to the challenger
+    assert tuple(lrn.archive_.constraints[-1]) == (0, ci)
+    assert lrn.best_ is best  # a calibration answer never moves the best under "verdict"
+    assert lrn.posterior_.n_updates_ == 2 and set(lrn.competence_) == {"x", "y"}
+    # 1 calibration of 2 answers: the next is due only when 2 <= 0.5 x (answers + 1)
+    assert lrn.calibration_query(["x", "y"]) is None
+    # due again (2 <= 0.5 x 4), but x answered both pairs: no candidate
+    c, d = lrn.next_query()
+    lrn.tell(oracle(c, d), teacher="x")
+    assert lrn.calibration_query(["x"]) is None
+    request = lrn.calibration_query(["x", "y"])
+    assert request is not None and request[0] == "y" and request[1] is c
+    lrn.cancel_calibration()
+    assert lrn.calibration_pending_ is None and lrn.n_calibrations_ == 1
+    with pytest.raises(ValueError, match=re.escape("without a pending calibration query")):
+        small().start(LinearProblem(), np.random.default_rng(0)).tell_calibration("a", "y")
+    off = small().start(LinearProblem(), np.random.default_rng(9))
+    off.next_query()
+    off.tell("a", teacher="x")
+    assert off.calibration_query(["x", "y"]) is None  # calibration=0: never
+
+
+def test_min_answers_asks_every_teacher_first() -> None:
+    lrn = small(min_answers=2).start(LinearProblem(), np.random.default_rng(10))
+    asked = []
+    for _ in range(6):
+        a, b = lrn.next_query()
+        t = lrn.select_teacher(["p", "q", "r"], a, b)
+        asked.append(t)
+        lrn.tell(oracle(a, b), teacher=t)
+    assert asked == ["p", "q", "r", "p", "q", "r"]
+
+
+@pytest.mark.parametrize("rule", ["gated", "posterior"])
+def test_incumbent_follows_the_posterior(rule: str) -> None:
+    lrn = small(incumbent=rule).start(LinearProblem(), np.random.default_rng(11))
+    rng = np.random.default_rng(12)
+    for _ in range(8):
+        lrn.next_query()
+        bi = lrn.best_index_
+        lrn.tell("a" if rng.random() < 0.5 else "b", teacher="coin")
+        eu = {i: lrn.estimated_utility(c.phi) for i, c in lrn._shown.items()}
+        if rule == "posterior":
+            assert lrn.best_index_ == max(eu, key=eu.get)
+        else:  # the better of the pair just answered, under the updated posterior
+            ci = len(lrn.archive_) - 1
+            assert lrn.best_index_ == (ci if eu[ci] > eu[bi] else bi)
+        assert lrn.best_ is lrn._shown[lrn.best_index_]
+        assert lrn.archive_.best == lrn.best_index_
+
+
+def test_trusted_incumbent_ignores_a_teacher_judged_random() -> None:
+    # prior p_random 0.95: one answer cannot bring it under 1/2 (the evidence of one answer is at
+    # most ln 2 in favour of a sharp delta), so the teacher stays "judged random"
+    doubtful = small(incumbent="trusted", p_random_prior=0.95).start(
+        LinearProblem(), np.random.default_rng(13)
+    )
+    a, b = doubtful.next_query()
+    doubtful.tell("a", teacher="t")
+    assert doubtful.p_random_["t"] >= 0.5
+    assert doubtful.best_ is b and doubtful.archive_.best == doubtful.best_index_
+    assert doubtful.archive_.n_constraints == 1  # the answer is still recorded
+    trusted = small(incumbent="trusted", p_random_prior=0.01).start(
+        LinearProblem(), np.random.default_rng(13)
+    )
+    a, b = trusted.next_query()
+    trusted.tell("a", teacher="t")
+    assert trusted.p_random_["t"] < 0.5 and trusted.best_ is a

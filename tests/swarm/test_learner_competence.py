@@ -238,3 +238,74 @@ def test_competence_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match=re.escape("select_teacher needs at least one teacher")):
         est.select_teacher(belief, np.ones(2), np.zeros(2))
     assert est.teachers_ == []  # rejected input registered no teacher
+
+
+def test_leave_one_out_refresh_judges_each_answer_without_itself() -> None:
+    """One answer held by the belief: its cavity belief is the belief before it, exactly."""
+    rng = np.random.default_rng(5)
+    prior = rng.standard_normal((50, 3))
+    a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    reference = CompetenceEstimator(M_max=1.0, grid=[0.0, 0.5, 1.0])
+    reference.observe("t", IBPS().initialize(particles=prior), a, b, "b")
+    est = CompetenceEstimator(M_max=1.0, grid=[0.0, 0.5, 1.0])
+    belief = IBPS(ess_threshold=0.0).initialize(particles=prior)
+    est.observe("t", belief, a, b, "b")
+    belief.update_answer(a, b, "b", est.response_model("t"))  # the model the refresh divides out
+    est.refresh(belief, leave_one_out=True)
+    np.testing.assert_allclose(est.loglik_["t"], reference.loglik_["t"], rtol=1e-10)
+    # Without leave-one-out the answer is judged by a belief it moved: it looks more consistent.
+    est.refresh(belief)
+    assert est.loglik_["t"][0] > reference.loglik_["t"][0]
+
+
+def test_leave_one_out_scores_agreement_between_teachers() -> None:
+    """15 pairs, each answered by an oracle, an echo of it and a coin. Judged with
+    leave-one-out, the coin is found random and the two agreeing teachers are not."""
+    rng = np.random.default_rng(6)
+    d = 3
+    w_star = np.array([1.0, -0.5, 0.2])
+    prior = IBPS(n_particles=2000, prior="sphere", random_state=0).initialize(d=d).particles_
+    belief = IBPS(ess_threshold=0.0).initialize(particles=prior)
+    est = CompetenceEstimator(M_max=0.5)
+    answers = []
+    for _ in range(15):
+        a, b = rng.standard_normal(d), rng.standard_normal(d)
+        truth = "a" if (a - b) @ w_star > 0 else "b"
+        for teacher, verdict in (
+            ("oracle", truth),
+            ("echo", truth),
+            ("coin", "a" if rng.random() < 0.5 else "b"),
+        ):
+            est.observe(teacher, belief, a, b, verdict)
+            belief.update_answer(a, b, verdict, est.response_model(teacher))
+            answers.append((teacher, a, b, verdict))
+    for _ in range(2):
+        # the belief holding every answer under the teachers' current models (what
+        # IBPSLearner's re-weighting gives), then the leave-one-out re-scoring
+        belief = IBPS(ess_threshold=0.0).initialize(particles=prior)
+        for teacher, a, b, verdict in answers:
+            belief.update_answer(a, b, verdict, est.response_model(teacher))
+        est.refresh(belief, leave_one_out=True)
+    assert est.p_random("coin") > 0.99
+    assert est.p_random("echo") < 0.01 and est.p_random("oracle") < 0.01
+    # identical answers, nearly identical estimates (their models differ only by the order of
+    # the prequential phase)
+    assert abs(est.mean_delta("echo") - est.mean_delta("oracle")) < 0.01
+    assert est.rank()[-1] == "coin"
+
+
+def test_competence_information_hand_computed() -> None:
+    est = CompetenceEstimator(M_max=1.0, grid=[0.0, 0.5, 1.0], p_random_prior=0.25)
+    # Two equal particles: the gap is known, z = 0.25 -> P(a | h) = 1, 0.75, 0.625, 1/2 if random.
+    belief = IBPS().initialize(particles=np.array([[0.25, 0.0], [0.25, 0.0]]))
+    h = lambda p: 0.0 if p in (0.0, 1.0) else -(p * math.log(p) + (1 - p) * math.log(1 - p))  # noqa: E731
+    p_a = np.array([1.0, 0.75, 0.625, 0.5])
+    prior = np.full(4, 0.25)
+    expected = h(prior @ p_a) - sum(q * h(p) for q, p in zip(prior, p_a, strict=True))
+    pair_a = np.array([[1.0, 0.0], [0.0, 1.0]])
+    pair_b = np.array([[0.0, 0.0], [0.0, 1.0]])  # the second pair: z = 0, nothing to learn
+    gains = est.competence_information("t", belief, pair_a, pair_b)
+    np.testing.assert_allclose(gains, [expected, 0.0], rtol=1e-12, atol=1e-15)
+    # A teacher whose posterior is one hypothesis: no information left to gain.
+    sure = CompetenceEstimator(M_max=1.0, grid=[0.5], p_random_prior=0.0)
+    assert sure.competence_information("t", belief, pair_a[0], pair_b[0])[0] == pytest.approx(0.0)

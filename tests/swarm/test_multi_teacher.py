@@ -60,3 +60,23 @@ def test_bad_arguments_are_rejected() -> None:
         learn_multi("maze", APRIL(), POOL, 2, seed=0, selection="learner")
     with pytest.raises(ValueError, match=re.escape("queries must be an integer >= 1, got 0")):
         learn_multi("maze", tiny(), POOL, 0, seed=0)
+
+
+def test_calibration_answers_count_against_the_budget() -> None:
+    def learner() -> IBPSLearner:
+        return IBPSLearner(
+            n_particles=200, popsize=4, generations=1, n_rejuvenation_moves=1, calibration=0.5
+        )
+
+    lrn = learner()
+    r = learn_multi("maze", lrn, POOL, 6, seed=3, selection="learner")
+    # calibration=0.5: every second answer is a calibration answer
+    assert r.calibration == [False, True, False, True, False, True]
+    assert len(r.asked) == len(r.verdicts) == len(r.true_utility) == 6
+    assert sum(s["queries"] for s in r.per_teacher.values()) == 6
+    assert lrn.n_calibrations_ == 3 and lrn.n_queries_ == 3
+    # the first calibration query asks another teacher about the only pair answered
+    assert r.asked[1] != r.asked[0]
+    # under round robin the harness sends no calibration queries
+    rr = learn_multi("maze", learner(), POOL, 3, seed=3, selection="round-robin")
+    assert rr.calibration == [False, False, False]
