@@ -13,6 +13,7 @@ quartiles (censored) and the number of seeds that reached it is printed beside t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -50,18 +51,34 @@ class Args:
     """number of sensori-motor states d (None: each scenario's default, 16)"""
     resume: bool = False
     """keep the runs already in OUT/runs.jsonl and run only the missing ones"""
+    scenario_overrides: dict = dataclasses.field(default_factory=dict)
+    """scenario fields for every scenario, e.g. ``{"horizon": 600}`` (recorded with each run)"""
+    learner_params: dict = dataclasses.field(default_factory=dict)
+    """hyperparameters per learner name, e.g. ``{"april": {"C": 100.0}}``"""
 
 
-def _one(job: tuple[str, str, str, int, int, bool, str, int | None]) -> dict:
+def _one(job: tuple) -> dict:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import scenarios
     from swarm.learners.harness import learn
 
-    name, learner, teacher, seed, budget, stop, descriptor, d = job
-    scenario = scenarios.get(name) if d is None else scenarios.get(name, codebook_size=d)
+    name, learner, teacher, seed, budget, stop, descriptor, d, overrides, params = job
+    kw = dict(overrides) if d is None else {**overrides, "codebook_size": d}
+    scenario = scenarios.get(name, **kw)
     t0 = time.perf_counter()
-    r = learn(scenario, learner, teacher, budget, seed, stop_at_goal=stop, descriptor=descriptor)
+    r = learn(
+        scenario,
+        learner,
+        teacher,
+        budget,
+        seed,
+        stop_at_goal=stop,
+        descriptor=descriptor,
+        learner_params=params,
+    )
     d = r.to_dict()
+    d["scenario_overrides"] = dict(overrides)
+    d["learner_params"] = dict(params)
     d["wall_seconds"] = time.perf_counter() - t0
     return d
 
@@ -174,6 +191,8 @@ def main(args: Args) -> list[dict]:
             args.stop_at_goal,
             args.descriptor,
             args.codebook_size,
+            args.scenario_overrides,
+            args.learner_params.get(le, {}),
         )
         for sc in args.scenarios
         for te in args.teachers
@@ -235,6 +254,15 @@ if __name__ == "__main__":
     p.add_argument(
         "--descriptor", default=d.descriptor, choices=["sensorimotor", "occupancy", "both"]
     )
+    p.add_argument(
+        "--scenario-overrides", type=json.loads, default={}, help="e.g. '{\"horizon\": 600}'"
+    )
+    p.add_argument(
+        "--learner-params",
+        type=json.loads,
+        default={},
+        help='per learner, e.g. \'{"april": {"C": 100}, "ppl": {"C": 100}}\'',
+    )
     a = p.parse_args()
     main(
         Args(
@@ -250,5 +278,7 @@ if __name__ == "__main__":
             resume=a.resume,
             descriptor=a.descriptor,
             codebook_size=a.codebook_size,
+            scenario_overrides=a.scenario_overrides,
+            learner_params=a.learner_params,
         )
     )

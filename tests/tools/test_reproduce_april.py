@@ -37,3 +37,41 @@ def test_reproduce_april_smoke_and_resume(tmp_path, capsys):
     assert again == rows
     assert len((tmp_path / "runs.jsonl").read_text().splitlines()) == 4
     assert "queries to goal" in capsys.readouterr().out
+
+
+def test_overrides_and_learner_params_reach_the_runs(tmp_path):
+    import pytest
+
+    args = ra.Args(
+        scenarios=("maze",),
+        learners=("april", "random"),
+        teachers=("oracle",),
+        seeds=1,
+        queries=2,
+        baseline_queries=2,
+        jobs=1,
+        out=str(tmp_path),
+        stop_at_goal=False,
+        scenario_overrides={"horizon": 40},
+        learner_params={"april": {"C": 5.0, "popsize": 4, "generations": 1}},
+    )
+    ra.main(args)
+    runs = {
+        r["learner"]: r
+        for r in (json.loads(x) for x in (tmp_path / "runs.jsonl").read_text().splitlines())
+    }
+    assert runs["april"]["learner_params"] == {"C": 5.0, "popsize": 4, "generations": 1}
+    assert runs["random"]["learner_params"] == {}
+    assert runs["april"]["scenario_overrides"] == {"horizon": 40}
+    # 1 random pair + 1 self-training query of popsize 4 x 1 generation: 6 rollouts
+    assert runs["april"]["rollouts"] == 6
+    bad = ra.Args(
+        **{**args.__dict__, "out": str(tmp_path / "b"), "learner_params": {"april": {"bogus": 1}}}
+    )
+    with pytest.raises(ValueError, match="bad hyperparameters"):
+        ra.main(bad)
+    bad = ra.Args(
+        **{**args.__dict__, "out": str(tmp_path / "c"), "scenario_overrides": {"horizon": -1}}
+    )
+    with pytest.raises(ValueError, match="horizon"):
+        ra.main(bad)
