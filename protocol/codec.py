@@ -76,7 +76,12 @@ def kind_of(cls: type) -> str:
 
 
 class _NotExpected(
-    msgspec.Struct, tag_field="kind", tag="\x00none", frozen=True, forbid_unknown_fields=True
+    msgspec.Struct,
+    tag_field="kind",
+    tag="\x00none",
+    frozen=True,
+    forbid_unknown_fields=True,
+    gc=False,
 ):
     """Union partner that makes ``kind`` required in nested messages (never valid)."""
 
@@ -106,6 +111,7 @@ def _mirror(cls: type, nested: dict[Any, Any]) -> type:
         frozen=True,
         forbid_unknown_fields=True,
         kw_only=True,
+        gc=False,  # like the public messages (protocol.messages._Message)
         module=__name__,
     )
 
@@ -225,7 +231,7 @@ def _to_public(wire: Any, path: str) -> Any:
         kwargs[name] = _to_public(value, f"{path}.{name}")
     name = _NESTED_LISTS.get(wire_type)
     if name is not None:
-        kwargs[name] = [_nested(item, f"{path}.{name}[{i}]") for i, item in enumerate(kwargs[name])]
+        kwargs[name] = _nested_list(kwargs[name], f"{path}.{name}")
     try:
         return cls(**kwargs)
     except ProtocolError as err:
@@ -234,11 +240,25 @@ def _to_public(wire: Any, path: str) -> Any:
         raise type(err)(f"{path}: {err}") from None
 
 
-def _nested(item: Any, path: str) -> Any:
-    """Public form of one message of a batch's list (tag-checked by the decoder's union)."""
-    if type(item) is _NotExpected:
-        raise MalformedMessage(f"{path} has the wrong kind")
-    return _to_public(item, path)
+def _nested_list(items: list[Any], path: str) -> list[Any]:
+    """Public forms of the messages of a batch's list (tag-checked by the decoder's union).
+
+    Messages without nested demonstrations (answers) are built directly; the place of a
+    problem (``path[i]``) is only formatted when there is one.
+    """
+    out = []
+    for i, item in enumerate(items):
+        wire_type = type(item)
+        if wire_type is _NotExpected:
+            raise MalformedMessage(f"{path}[{i}] has the wrong kind")
+        if wire_type in _NESTED_DEMOS and _NESTED_DEMOS[wire_type]:
+            out.append(_to_public(item, f"{path}[{i}]"))
+            continue
+        try:
+            out.append(_PUBLIC[wire_type](**_asdict(item)))
+        except ProtocolError as err:
+            raise type(err)(f"{path}[{i}]: {err}") from None
+    return out
 
 
 def _diagnose(payload: Any, classes: tuple[type, ...], err: Exception) -> ProtocolError:

@@ -84,6 +84,7 @@ MAX_BATCH: Final = 256
 VERDICTS: Final = ("a", "b", "tie", "skip")
 GOSSIP_VERDICTS: Final = ("a", "b", "tie")
 
+_INF: Final = math.inf
 _is_identifier = re.compile(IDENTIFIER_PATTERN).fullmatch
 _is_label = re.compile(LABEL_PATTERN).fullmatch
 
@@ -182,6 +183,36 @@ def _check_tracks(name: str, tracks: object) -> None:
                     _check_finite(f"{name}[{r}][{i}][{j}]", x)
 
 
+def _vector_ok(values: object) -> bool:
+    """Whether `_check_vector` accepts ``values`` (True), or may refuse it (False)."""
+    if type(values) is not list or not values:
+        return False
+    try:
+        return -_INF < sum(values) < _INF  # type: ignore[call-overload]
+    except TypeError:
+        return False
+
+
+def _tracks_ok(tracks: object) -> bool:
+    """Whether `_check_tracks` accepts ``tracks`` (True), or may refuse it (False)."""
+    if type(tracks) is not list or not tracks:
+        return False
+    n_rows = -1
+    for robot in tracks:
+        if type(robot) is not list or not robot:
+            return False
+        if n_rows < 0:
+            n_rows = len(robot)
+        elif len(robot) != n_rows:
+            return False
+        try:
+            if set(map(len, robot)) != {3} or not -_INF < sum(map(sum, robot)) < _INF:
+                return False
+        except TypeError:
+            return False
+    return True
+
+
 def _check_float_map(name: str, values: object, key_check: Any) -> None:
     if type(values) is not dict:
         raise MalformedMessage(f"{name} must be a map of floats, got {type(values).__name__}")
@@ -190,8 +221,13 @@ def _check_float_map(name: str, values: object, key_check: Any) -> None:
         _check_finite(f"{name}[{k!r}]", x)
 
 
-class _Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
-    """Base of every message: the schema version ``v`` (the ``kind`` tag is per subclass)."""
+class _Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True, gc=False):
+    """Base of every message: the schema version ``v`` (the ``kind`` tag is per subclass).
+
+    ``gc=False``: messages are not tracked by the cyclic garbage collector (fewer objects for
+    its collections to visit). A frozen message cannot be part of a reference cycle unless one
+    of its lists or maps is mutated to contain it, which the module docstring forbids.
+    """
 
     v: int = SCHEMA_VERSION
 
@@ -201,6 +237,7 @@ _CONFIG: Final = {
     "frozen": True,
     "forbid_unknown_fields": True,
     "kw_only": True,
+    "gc": False,
 }
 
 
@@ -223,6 +260,19 @@ class DemonstrationMsg(_Message, tag="demonstration", **_CONFIG):
     summary: dict[str, float] = {}
 
     def __post_init__(self) -> None:
+        if (  # the common, valid case in one expression; else the checks below name the problem
+            type(self.v) is int
+            and self.v == SCHEMA_VERSION
+            and type(self.policy) is str
+            and _is_label(self.policy) is not None
+            and type(self.dt) is float
+            and 0.0 < self.dt < _INF
+            and type(self.summary) is dict
+            and not self.summary
+            and _vector_ok(self.descriptor)
+            and _tracks_ok(self.tracks)
+        ):
+            return
         _check_version("DemonstrationMsg", self.v)
         _check_label("DemonstrationMsg.policy", self.policy)
         _check_vector("DemonstrationMsg.descriptor", self.descriptor)
@@ -267,6 +317,29 @@ class Query(_Message, tag="query", **_CONFIG):
     b: DemonstrationMsg
 
     def __post_init__(self) -> None:
+        a, b, t = self.a, self.b, self.sent_at
+        if (  # the common, valid case in one expression; else the checks below name the problem
+            type(self.v) is int
+            and self.v == SCHEMA_VERSION
+            and type(self.query_id) is str
+            and _is_identifier(self.query_id) is not None
+            and type(self.robot) is str
+            and _is_identifier(self.robot) is not None
+            and type(self.teacher) is str
+            and _is_identifier(self.teacher) is not None
+            and type(self.scenario) is str
+            and _is_identifier(self.scenario) is not None
+            and type(self.iteration) is int
+            and self.iteration >= 0
+            and type(t) is float
+            and -_INF < t < _INF
+            and type(self.deadline_s) is float
+            and 0.0 < self.deadline_s < _INF
+            and type(a) is DemonstrationMsg
+            and type(b) is DemonstrationMsg
+            and len(a.descriptor) == len(b.descriptor)
+        ):
+            return
         _check_version("Query", self.v)
         check_identifier("Query.query_id", self.query_id)
         check_identifier("Query.robot", self.robot)
@@ -307,6 +380,22 @@ class Answer(_Message, tag="answer", **_CONFIG):
     answered_at: float
 
     def __post_init__(self) -> None:
+        t = self.answered_at
+        if (  # the common, valid case in one expression; else the checks below name the problem
+            type(self.v) is int
+            and self.v == SCHEMA_VERSION
+            and type(self.query_id) is str
+            and _is_identifier(self.query_id) is not None
+            and type(self.robot) is str
+            and _is_identifier(self.robot) is not None
+            and type(self.teacher) is str
+            and _is_identifier(self.teacher) is not None
+            and type(self.verdict) is str
+            and self.verdict in VERDICTS
+            and type(t) is float
+            and -_INF < t < _INF
+        ):
+            return
         _check_version("Answer", self.v)
         check_identifier("Answer.query_id", self.query_id)
         check_identifier("Answer.robot", self.robot)

@@ -18,7 +18,9 @@ Three measurements (``python tools/bench_protocol.py --help``):
   one-robot, 2-row demonstrations, ``--max-open`` queries open per robot), not a learner. By
   default the robots use the batch extension (`RobotHost(batch_queries=True)`: a robot's queries
   of one loop iteration go to one teacher as one `QueryBatch`, answered as one `AnswerBatch`);
-  ``--no-batch`` sends one v1 message per query.
+  ``--no-batch`` sends one v1 message per query. Both processes call `gc.freeze` once their
+  nodes are up (`RobotHost` ``freeze_gc``), so that the garbage collector's full collections
+  do not revisit every module's objects; ``--no-freeze-gc`` leaves the collector as it is.
 - ``gossip``: an 8-robot APRIL swarm with simulated teachers on the in-memory bus, with and
   without gossip: queries per robot until its best policy meets the scenario's goal.
 
@@ -28,6 +30,7 @@ Results are printed as one JSON object per measurement.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import subprocess
 import sys
@@ -76,12 +79,17 @@ def _zenoh(config: dict[str, Any]) -> Bus:
     return ZenohBus(config)
 
 
-def teacher_process(endpoint: str, n_teachers: int) -> None:
-    """The second process: teachers answering at once, and the raw ping echo."""
+def teacher_process(endpoint: str, n_teachers: int, freeze_gc: bool = False) -> None:
+    """The second process: teachers answering at once, and the raw ping echo.
+
+    ``freeze_gc``: `gc.freeze` once the teachers are up (as `RobotHost` ``freeze_gc``).
+    """
     sys.setswitchinterval(0.0005)
     bus = _zenoh(session_config(connect=[endpoint]))
     pool = TeacherPool(bus, SWARM, [AlwaysA(f"t{i}") for i in range(n_teachers)]).start()
     bus.subscribe("bench/ping", lambda k, p: bus.publish("bench/pong", p))
+    if freeze_gc:
+        gc.freeze()
     print("ready", flush=True)
     stop = threading.Event()
     threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
@@ -92,9 +100,9 @@ def teacher_process(endpoint: str, n_teachers: int) -> None:
         bus.close()
 
 
-def _spawn(endpoint: str, n_teachers: int) -> subprocess.Popen:
+def _spawn(endpoint: str, n_teachers: int, freeze_gc: bool = False) -> subprocess.Popen:
     p = subprocess.Popen(
-        [sys.executable, __file__, "_teachers", endpoint, str(n_teachers)],
+        [sys.executable, __file__, "_teachers", endpoint, str(n_teachers), str(int(freeze_gc))],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
@@ -125,7 +133,12 @@ def _percentiles(samples: list[float]) -> dict[str, float]:
 
 
 def _host(
-    bus: Bus, n_robots: int, max_open: int, store: ArchiveStore, batch: bool = False
+    bus: Bus,
+    n_robots: int,
+    max_open: int,
+    store: ArchiveStore,
+    batch: bool = False,
+    freeze_gc: bool = False,
 ) -> RobotHost:
     nodes = [
         RobotNode(
@@ -140,7 +153,14 @@ def _host(
     for n in nodes:
         n.incarnation = store.begin_incarnation(n.robot_id)
     return RobotHost(
-        bus, SWARM, nodes, store, gossip=False, status_period_s=1.0, batch_queries=batch
+        bus,
+        SWARM,
+        nodes,
+        store,
+        gossip=False,
+        status_period_s=1.0,
+        batch_queries=batch,
+        freeze_gc=freeze_gc,
     ).start()
 
 
@@ -231,21 +251,23 @@ def bench_throughput(
     seconds: float = 5.0,
     max_open: int = 4,
     batch: bool = True,
+    freeze_gc: bool = True,
 ) -> dict[str, Any]:
     """Answers per second, robots in this process and teachers in another (module doc).
 
     ``batch``: the robots send a step's queries to one teacher as one `QueryBatch` (the batch
     extension; the teachers answer in `AnswerBatch` es); False: one v1 message per query.
+    ``freeze_gc``: both processes `gc.freeze` once started (`RobotHost` ``freeze_gc``).
     """
     sys.setswitchinterval(0.0005)
     endpoint = free_endpoint()
     router = _zenoh(session_config(mode="router", listen=[endpoint]))
-    proc = _spawn(endpoint, teachers)
+    proc = _spawn(endpoint, teachers, freeze_gc)
     tmp = tempfile.TemporaryDirectory()
     store = ArchiveStore(Path(tmp.name) / "archive.sqlite")
     host = None
     try:
-        host = _host(router, robots, max_open, store, batch)
+        host = _host(router, robots, max_open, store, batch, freeze_gc)
         end = time.monotonic() + 10
         while len(host.live) < teachers and time.monotonic() < end:
             _absorb_alive(host)
@@ -265,6 +287,7 @@ def bench_throughput(
             "teachers": teachers,
             "max_open_per_robot": max_open,
             "batch": batch,
+            "freeze_gc": freeze_gc,
             "seconds": elapsed,
             "answers_per_s": answered / elapsed,
             "sent": sent,
@@ -380,6 +403,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="throughput: one v1 message per query (no QueryBatch/AnswerBatch)",
     )
+    p.add_argument(
+        "--no-freeze-gc",
+        action="store_true",
+        help="throughput: leave the garbage collector as it is (no gc.freeze after start)",
+    )
     p.add_argument("--gossip-queries", type=int, default=30, help="gossip: queries per robot")
     p.add_argument("--gossip-seeds", type=int, default=2, help="gossip: number of seeds")
     args = p.parse_args(argv)
@@ -388,7 +416,12 @@ def main(argv: list[str] | None = None) -> int:
             res = bench_latency(args.n)
         elif what == "throughput":
             res = bench_throughput(
-                args.robots, args.teachers, args.seconds, args.max_open, not args.no_batch
+                args.robots,
+                args.teachers,
+                args.seconds,
+                args.max_open,
+                not args.no_batch,
+                not args.no_freeze_gc,
             )
         elif what == "gossip":
             res = bench_gossip(queries=args.gossip_queries, seeds=tuple(range(args.gossip_seeds)))
@@ -400,6 +433,6 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "_teachers":
-        teacher_process(sys.argv[2], int(sys.argv[3]))
+        teacher_process(sys.argv[2], int(sys.argv[3]), len(sys.argv) > 4 and sys.argv[4] == "1")
         sys.exit(0)
     sys.exit(main())

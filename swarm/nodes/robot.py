@@ -42,6 +42,7 @@ utility estimate before the answer, as a Beta(3, 1)-prior mean ``(agree + 3) / (
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import logging
 import math
@@ -71,7 +72,7 @@ from protocol.messages import (
 from scenarios.base import Scenario
 from swarm.learners.base import PreferenceLearner
 from swarm.learners.problem import Candidate
-from swarm.nodes.store import ArchiveStore, StoredEvent
+from swarm.nodes.store import ArchiveStore, StoredEvent, answer_event
 
 __all__ = [
     "FixedPairBrain",
@@ -95,7 +96,7 @@ def flip_verdict(verdict: str) -> str:
     return _FLIP[verdict]
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class Pair:
     """Two demonstrations to show, in the wire order.
 
@@ -128,7 +129,7 @@ class Pair:
         return self.a_bytes, self.b_bytes
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class OpenQuery:
     """A query sent and not yet answered or expired.
 
@@ -380,6 +381,19 @@ class RobotNode:
         self._offset = int(hashlib.sha1(robot_id.encode()).hexdigest()[:8], 16)
         self._answer_prefix = keys.answer(swarm_id, robot_id, "x")[:-1]
         self.last_error = ""
+        self._row_head: dict[str, Any] = {
+            "scenario": brain.scenario_name,
+            "learner": brain.name,
+            "teacher": "",
+            "seed": seed,
+            "robot": robot_id,
+            "query": 0,
+            "true_utility": math.nan,
+            "estimated_utility": math.nan,
+            "goal_met": math.nan,
+            "teacher_error_rate": math.nan,
+        }
+        """A metrics row's fixed columns, in order (`_metrics_row` copies it)."""
 
     # ------------------------------------------------------------------ state
 
@@ -471,22 +485,18 @@ class RobotNode:
     def _event(self, q: OpenQuery, verdict: str, arrived_at: float) -> StoredEvent:
         pair = q.pair
         a_demo, b_demo = pair.demo_bytes()
-        return StoredEvent(
-            robot=self.robot_id,
-            kind="answer",
-            query_id=q.query_id,
-            source=self.robot_id,
-            teacher=q.teacher,
-            verdict=verdict,
-            weight=1.0,
-            competence=None,
-            a_phi=pair.a_phi,
-            b_phi=pair.b_phi,
-            a_theta=None if pair.a is None else pair.a.theta,
-            b_theta=None if pair.b is None else pair.b.theta,
-            a_demo=a_demo,
-            b_demo=b_demo,
-            at=arrived_at,
+        return answer_event(
+            self.robot_id,
+            q.query_id,
+            q.teacher,
+            verdict,
+            pair.a_phi,
+            pair.b_phi,
+            None if pair.a is None else pair.a.theta,
+            None if pair.b is None else pair.b.theta,
+            a_demo,
+            b_demo,
+            arrived_at,
         )
 
     def apply_answer(
@@ -530,26 +540,24 @@ class RobotNode:
         counts[1] += 1
 
     def _metrics_row(self, teacher: str) -> None:
-        best = self.brain.best
+        brain = self.brain
+        best = brain.best
         true_u = goal = math.nan
         if self.truth is not None and best is not None:
             true_u = float(self.truth.utility(best.demo))
             goal = int(bool(self.truth.goal_met(best.demo)))
         errors = self._errors.get(teacher)
-        row: dict[str, Any] = {
-            "scenario": self.brain.scenario_name,
-            "learner": self.brain.name,
-            "teacher": teacher,
-            "seed": self.seed,
-            "robot": self.robot_id,
-            "query": self.n_answers,
-            "true_utility": true_u,
-            "estimated_utility": self.brain.estimated_utility(),
-            "goal_met": goal,
-            "teacher_error_rate": errors[0] / errors[1] if errors and errors[1] else math.nan,
-        }
-        for t, c in sorted(self.brain.competence().items()):
-            row[f"competence:{t}"] = c
+        row = self._row_head.copy()  # scenario, learner, teacher, seed, robot, ... in order
+        row["teacher"] = teacher
+        row["query"] = self.n_answers
+        row["true_utility"] = true_u
+        row["estimated_utility"] = brain.estimated_utility()
+        row["goal_met"] = goal
+        row["teacher_error_rate"] = errors[0] / errors[1] if errors and errors[1] else math.nan
+        competence = brain.competence()
+        if competence:
+            for t in sorted(competence):
+                row[f"competence:{t}"] = competence[t]
         self.metrics_rows.append((self.robot_id, self.n_answers, row))
 
     # ------------------------------------------------------------------ gossip
@@ -739,6 +747,11 @@ class RobotNode:
         )
 
 
+def _ident(ev: StoredEvent) -> tuple[str, str, str]:
+    """An event's unique key in the store."""
+    return ev.robot, ev.source, ev.query_id
+
+
 SCAN_PERIOD_S = 0.05
 """Longest time [s] between two visits of every robot by `RobotHost._ask` (deadline checks)."""
 
@@ -778,6 +791,14 @@ class RobotHost:
             queries that the learner does not route itself to one least-loaded teacher. Only
             for teachers that implement the extension (this repository's `TeacherNode` does);
             a v1-only teacher refuses batches. Answers in batches are accepted either way.
+        freeze_gc: `start` ends with `gc.freeze`: every object that exists then (modules,
+            learners, the nodes) moves to the garbage collector's permanent generation, so its
+            full collections, which a busy loop triggers every few thousand answers, visit only
+            what was allocated since (measured: 90 ms per full collection of about 120,000
+            objects, 6 us per answer at 16 open queries per robot, gone with the freeze). This
+            changes the whole process: cyclic garbage that exists at that moment is not
+            collected until `stop` (`gc.unfreeze`). For the main loop of a robot process
+            (``swarm run``, the benchmarks).
     """
 
     def __init__(
@@ -791,6 +812,7 @@ class RobotHost:
         status_period_s: float = 0.25,
         clock: Callable[[], float] = time.time,
         batch_queries: bool = False,
+        freeze_gc: bool = False,
     ) -> None:
         ids = [r.robot_id for r in robots]
         if len(set(ids)) != len(ids):
@@ -804,6 +826,7 @@ class RobotHost:
         self.status_period_s = status_period_s
         self.clock = clock
         self.batch_queries = bool(batch_queries)
+        self.freeze_gc = bool(freeze_gc)
         self.inbox: queue.SimpleQueue[InboxItem] = queue.SimpleQueue()
         self.live: set[str] = set()
         self.live_order: list[str] = []
@@ -848,13 +871,18 @@ class RobotHost:
         )
         for node in self.robots:
             h.append(self.bus.declare_liveliness(keys.alive_robot(s, node.robot_id)))
+        if self.freeze_gc:
+            gc.freeze()
         return self
 
     def stop(self) -> None:
-        """Undeclare everything (idempotent); the bus and the store stay open."""
+        """Undeclare everything (idempotent); the bus and the store stay open. With
+        ``freeze_gc``, `gc.unfreeze` (the frozen objects are collectable again)."""
         handles, self._handles = self._handles, []
         for handle in reversed(handles):
             handle.close()
+        if handles and self.freeze_gc:
+            gc.unfreeze()
 
     @property
     def done(self) -> bool:
@@ -882,11 +910,14 @@ class RobotHost:
             else:
                 self._on_alive(key, payload)
         events = [ev for _, ev, _ in answers] + [ev for _, ev in gossips]
-        stored = {(ev.robot, ev.source, ev.query_id) for ev in self.store.commit(events)}
+        committed = self.store.commit(events)
+        # the common case: every event stored (no duplicate), no lookup needed
+        stored = None if len(committed) == len(events) else {_ident(ev) for ev in committed}
         # after the commit: count, learn, gossip
+        active = self._active
         for node, ev, pair in answers:
-            self._active.add(node.robot_id)  # a query closed: the robot may ask again
-            if (ev.robot, ev.source, ev.query_id) not in stored:
+            active.add(node.robot_id)  # a query closed: the robot may ask again
+            if stored is not None and _ident(ev) not in stored:
                 node.reject(ev.teacher, f"duplicate answer {ev.query_id!r} (already stored)")
                 continue
             report.answers += 1
@@ -895,7 +926,7 @@ class RobotHost:
             if msg is not None:
                 self.bus.publish(keys.gossip(self.swarm_id, node.robot_id), encode(msg))
         for node, ev in gossips:
-            if (ev.robot, ev.source, ev.query_id) in stored:
+            if stored is None or _ident(ev) in stored:
                 node.apply_gossip(ev)
                 report.gossip += 1
         if report.answers:

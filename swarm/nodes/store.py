@@ -24,6 +24,8 @@ Durability: WAL with ``synchronous=NORMAL``. A committed transaction survives th
 killed (it is in the WAL file, which the OS holds); only a power loss can drop the last
 transactions (``synchronous=FULL`` would fsync every commit and cost ~10x the throughput).
 Several processes may share a file; SQLite serializes their writes (``busy_timeout``).
+WAL checkpoints (copying committed pages into the database file) run on a background thread
+with its own connection (``checkpoint_period_s``), not in the committing thread.
 """
 
 from __future__ import annotations
@@ -32,15 +34,17 @@ import functools
 import json
 import os
 import sqlite3
+import threading
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
+import msgspec
 import numpy as np
 
-__all__ = ["ArchiveStore", "StoredEvent"]
+__all__ = ["ArchiveStore", "StoredEvent", "answer_event", "metrics_json"]
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS incarnations (
@@ -185,12 +189,30 @@ class ArchiveStore:
 
     Args:
         path: the database file (created with its tables when missing).
+        checkpoint_period_s: how often a background thread, with its own connection, copies the
+            committed WAL pages into the database file (a passive WAL checkpoint) when
+            something was committed [s]. None: SQLite checkpoints itself, in the committing
+            thread, whenever the WAL exceeds 1,000 pages (copying and fsyncing there took
+            about a third of a robot loop's time at 20,000 answers/s). Checkpoints do not
+            change durability: a transaction is durable once committed to the WAL.
 
     Raises:
-        ValueError: the file exists but is not a robot archive.
+        ValueError: the file exists but is not a robot archive, or ``checkpoint_period_s`` is
+            not a positive number of seconds or None.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], *, checkpoint_period_s: float | None = 0.25
+    ) -> None:
+        if checkpoint_period_s is not None and not (
+            isinstance(checkpoint_period_s, int | float)
+            and not isinstance(checkpoint_period_s, bool)
+            and 0 < checkpoint_period_s < float("inf")
+        ):
+            raise ValueError(
+                f"checkpoint_period_s must be a positive number of seconds or None, "
+                f"got {checkpoint_period_s!r}"
+            )
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
@@ -207,6 +229,11 @@ class ArchiveStore:
         self._max_rows = _MAX_ROWS
         while self._max_rows > max(1, limit):
             self._max_rows //= 2
+        self._checkpointer: _Checkpointer | None = None
+        if checkpoint_period_s is not None:
+            self._db.execute("PRAGMA wal_autocheckpoint=0")
+            self._checkpointer = _Checkpointer(self.path, float(checkpoint_period_s))
+            self._checkpointer.start()
 
     # ------------------------------------------------------------------ incarnations
 
@@ -337,8 +364,12 @@ class ArchiveStore:
     # ------------------------------------------------------------------ metrics
 
     def add_metrics(self, rows: Iterable[tuple[str, int, dict[str, Any]]]) -> None:
-        """Store metrics rows ``(robot, query, row)`` in one transaction (replacing equal keys)."""
-        data = [(r, int(q), json.dumps(row)) for r, q, row in rows]
+        """Store metrics rows ``(robot, query, row)`` in one transaction (replacing equal keys).
+
+        ``row`` is stored as JSON (`metrics_json`): what `metrics` reads back equals ``row``,
+        NaN and infinities included.
+        """
+        data = [(r, int(q), metrics_json(row)) for r, q, row in rows]
         if not data:
             return
         with self._transaction():
@@ -352,10 +383,29 @@ class ArchiveStore:
     # ------------------------------------------------------------------ plumbing
 
     def _transaction(self) -> _Transaction:
-        return _Transaction(self._db)
+        return _Transaction(self._db, self._checkpointer)
+
+    def checkpoint(self) -> tuple[int, int]:
+        """Copy the committed WAL pages into the database file now (a passive checkpoint).
+
+        Returns:
+            ``(wal_frames, checkpointed_frames)``: frames in the WAL, and how many of them are
+            now in the database file (all of them unless another connection was reading or
+            writing).
+        """
+        _busy, log, done = self._db.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+        return int(log), int(done)
+
+    @property
+    def background_checkpoints(self) -> int:
+        """Checkpoints the background thread ran (0 without one)."""
+        return 0 if self._checkpointer is None else self._checkpointer.done
 
     def close(self) -> None:
-        """Close the database (idempotent)."""
+        """Stop the checkpoint thread and close the database (idempotent)."""
+        if self._checkpointer is not None:
+            self._checkpointer.stop()
+            self._checkpointer = None
         if self._db is not None:
             self._db.close()
             self._db = None  # type: ignore[assignment]
@@ -368,16 +418,86 @@ class ArchiveStore:
 
 
 class _Transaction:
-    """``BEGIN IMMEDIATE`` ... ``COMMIT`` (``ROLLBACK`` on error)."""
+    """``BEGIN IMMEDIATE`` ... ``COMMIT`` (``ROLLBACK`` on error); a commit tells the
+    checkpointer there is something to copy."""
 
-    def __init__(self, db: sqlite3.Connection) -> None:
+    def __init__(self, db: sqlite3.Connection, checkpointer: _Checkpointer | None) -> None:
         self._db = db
+        self._checkpointer = checkpointer
 
     def __enter__(self) -> None:
         self._db.execute("BEGIN IMMEDIATE")
 
     def __exit__(self, exc_type: object, *exc: object) -> None:
-        self._db.execute("ROLLBACK" if exc_type is not None else "COMMIT")
+        if exc_type is not None:
+            self._db.execute("ROLLBACK")
+            return
+        self._db.execute("COMMIT")
+        if self._checkpointer is not None:
+            self._checkpointer.dirty = True
+
+
+class _Checkpointer(threading.Thread):
+    """Runs passive WAL checkpoints on its own connection, every ``period`` [s] after commits.
+
+    The sqlite3 module releases the GIL while SQLite works, so the copying and fsyncing run
+    beside the committing thread; a passive checkpoint never blocks writers (a busy database
+    is left for the next period).
+    """
+
+    def __init__(self, path: Path, period: float) -> None:
+        super().__init__(name=f"checkpoint:{path.name}", daemon=True)
+        self._path = path
+        self._period = period
+        self._halt = threading.Event()
+        self.dirty = False
+        self.done = 0
+        self.last_error = ""
+
+    def run(self) -> None:
+        db = sqlite3.connect(self._path, timeout=30.0, isolation_level=None)
+        try:
+            while not self._halt.wait(self._period):
+                if not self.dirty:
+                    continue
+                self.dirty = False
+                try:
+                    db.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+                    self.done += 1
+                except sqlite3.Error as err:  # e.g. the file went away: retried next period
+                    self.last_error = str(err)
+        finally:
+            db.close()
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join()
+
+
+_JSON_ENCODER: Final = msgspec.json.Encoder()
+_NAN: Final = msgspec.Raw(b"NaN")
+_POS_INF: Final = msgspec.Raw(b"Infinity")
+_NEG_INF: Final = msgspec.Raw(b"-Infinity")
+
+
+def metrics_json(row: dict[str, Any]) -> str:
+    """JSON text of a flat metrics row, as `json.loads` reads it back (``NaN`` and ``Infinity``
+    as `json.dumps` writes them).
+
+    msgspec's encoder (about a tenth of `json.dumps`'s time) with the non-finite floats, which
+    it would write as ``null``, spliced in verbatim; anything it cannot encode goes through
+    `json.dumps`, which then decides.
+    """
+    fixed = None
+    for k, v in row.items():
+        if isinstance(v, float) and v - v != 0.0:  # NaN or +-inf
+            if fixed is None:
+                fixed = dict(row)
+            fixed[k] = _NAN if v != v else (_POS_INF if v > 0 else _NEG_INF)
+    try:
+        return _JSON_ENCODER.encode(row if fixed is None else fixed).decode()
+    except TypeError:
+        return json.dumps(row)
 
 
 def _check(ev: StoredEvent) -> None:
@@ -387,6 +507,46 @@ def _check(ev: StoredEvent) -> None:
         raise ValueError(f"verdict must be one of a, b, tie, skip, got {ev.verdict!r}")
     if not 0.0 < float(ev.weight) <= 1.0:
         raise ValueError(f"weight must be in (0, 1], got {ev.weight!r}")
+
+
+def answer_event(
+    robot: str,
+    query_id: str,
+    teacher: str,
+    verdict: str,
+    a_phi: np.ndarray,
+    b_phi: np.ndarray,
+    a_theta: np.ndarray | None,
+    b_theta: np.ndarray | None,
+    a_demo: bytes | None,
+    b_demo: bytes | None,
+    at: float,
+) -> StoredEvent:
+    """The `StoredEvent` of a teacher's answer to ``robot``'s own query (weight 1, not stored).
+
+    Equal to ``StoredEvent(robot, "answer", query_id, robot, teacher, verdict, 1.0, None, ...)``
+    without the frozen dataclass's field-by-field ``__init__`` (2.4 us; this is 0.5 us).
+    """
+    ev = object.__new__(StoredEvent)
+    ev.__dict__.update(
+        robot=robot,
+        kind="answer",
+        query_id=query_id,
+        source=robot,
+        teacher=teacher,
+        verdict=verdict,
+        weight=1.0,
+        competence=None,
+        a_phi=a_phi,
+        b_phi=b_phi,
+        a_theta=a_theta,
+        b_theta=b_theta,
+        a_demo=a_demo,
+        b_demo=b_demo,
+        at=at,
+        seq=-1,
+    )
+    return ev
 
 
 def _with_seq(ev: StoredEvent, seq: int) -> StoredEvent:

@@ -964,3 +964,85 @@ def test_removed_or_added_fields_raise_malformed(msg: Any, data: Any) -> None:
 def test_schema_version_constant() -> None:
     assert SCHEMA_VERSION == 1
     assert raw(answer())["v"] == 1
+
+
+# ---------------------------------------------------------------- the constructors' fast paths
+
+_FP_DEMO = dict(policy="p", descriptor=[0.5, 0.5], dt=0.1, tracks=[[[0.0, 0.0, 0.0]]])
+_FP_QUERY = dict(
+    query_id="q0-1",
+    robot="r1",
+    teacher="t1",
+    scenario="arena",
+    iteration=0,
+    sent_at=10.0,
+    deadline_s=5.0,
+)
+_FP_ANSWER = dict(query_id="q0-1", robot="r1", teacher="t1", verdict="a", answered_at=10.0)
+
+
+@pytest.mark.parametrize(
+    ("cls", "change", "error", "text"),
+    [
+        (DemonstrationMsg, {"v": True}, WrongVersion, "schema version"),
+        (DemonstrationMsg, {"policy": "a/b"}, InvalidIdentifier, "policy"),
+        (DemonstrationMsg, {"dt": 0.0}, MalformedMessage, "dt must be > 0"),
+        (DemonstrationMsg, {"dt": math.inf}, NonFiniteValue, "dt"),
+        (DemonstrationMsg, {"descriptor": [0.5, math.nan]}, NonFiniteValue, r"descriptor\[1\]"),
+        (DemonstrationMsg, {"descriptor": []}, MalformedMessage, "descriptor"),
+        (DemonstrationMsg, {"tracks": [[[0.0, 0.0]]]}, MalformedMessage, r"tracks\[0\]\[0\]"),
+        (
+            DemonstrationMsg,
+            {"tracks": [[[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]] * 2]},
+            MalformedMessage,
+            "same number of rows",
+        ),
+        (DemonstrationMsg, {"tracks": [[[0.0, -math.inf, 0.0]]]}, NonFiniteValue, "tracks"),
+        (DemonstrationMsg, {"summary": {"z": math.nan}}, NonFiniteValue, "summary"),
+        (Query, {"v": 2}, WrongVersion, "Query.v"),
+        (Query, {"query_id": "q 1"}, InvalidIdentifier, "Query.query_id"),
+        (Query, {"scenario": ""}, InvalidIdentifier, "Query.scenario"),
+        (Query, {"iteration": True}, MalformedMessage, "Query.iteration"),
+        (Query, {"iteration": -1}, MalformedMessage, "Query.iteration"),
+        (Query, {"sent_at": math.nan}, NonFiniteValue, "Query.sent_at"),
+        (Query, {"deadline_s": 0.0}, MalformedMessage, "Query.deadline_s"),
+        (Query, {"deadline_s": math.inf}, NonFiniteValue, "Query.deadline_s"),
+        (Answer, {"v": 1.0}, WrongVersion, "Answer.v"),
+        (Answer, {"teacher": "t*"}, InvalidIdentifier, "Answer.teacher"),
+        (Answer, {"verdict": "A"}, MalformedMessage, "Answer.verdict"),
+        (Answer, {"answered_at": -math.inf}, NonFiniteValue, "Answer.answered_at"),
+        (Answer, {"answered_at": True}, MalformedMessage, "Answer.answered_at"),
+    ],
+)
+def test_the_fast_path_of_a_constructor_refuses_what_the_full_checks_refuse(
+    cls, change, error, text
+):
+    base = {DemonstrationMsg: _FP_DEMO, Answer: _FP_ANSWER}.get(cls)
+    if cls is Query:
+        base = dict(_FP_QUERY, a=DemonstrationMsg(**_FP_DEMO), b=DemonstrationMsg(**_FP_DEMO))
+    cls(**base)  # the unchanged message is valid
+    with pytest.raises(error, match=text):
+        cls(**dict(base, **change))
+
+
+def test_the_full_checks_still_accept_what_the_fast_path_leaves_to_them():
+    # an overflowing sum of finite floats, ints where floats go, a summary, a tuple row
+    big = DemonstrationMsg(policy="p", descriptor=[1e308, 1e308], dt=1, tracks=[[(0.0, 0, 0)]])
+    assert big.descriptor == [1e308, 1e308]
+    demo = DemonstrationMsg(**dict(_FP_DEMO, summary={"zones": 2.0}))
+    q = Query(**dict(_FP_QUERY, sent_at=10, deadline_s=5, a=demo, b=demo))
+    assert (q.sent_at, q.deadline_s) == (10, 5)
+    assert Answer(**dict(_FP_ANSWER, answered_at=3)).answered_at == 3
+    with pytest.raises(MalformedMessage, match="same length"):
+        Query(**dict(_FP_QUERY, a=demo, b=DemonstrationMsg(**dict(_FP_DEMO, descriptor=[1.0]))))
+
+
+def test_messages_are_not_tracked_by_the_garbage_collector():
+    import gc
+
+    demo = DemonstrationMsg(**_FP_DEMO)
+    q = Query(**dict(_FP_QUERY, a=demo, b=demo))
+    batch = decode(encode(QueryBatch(robot="r1", teacher="t1", queries=[q])), QueryBatch)
+    assert batch.queries == [q]
+    for msg in (demo, q, batch, batch.queries[0], batch.queries[0].a):
+        assert not gc.is_tracked(msg)

@@ -133,9 +133,14 @@ def test_bad_answer_batches_over_zenoh_are_refused_and_change_nothing(sessions, 
             ("alice", b"\x93\x01\x02"),  # not a map
         ]
         expected = {"alice": 1 + 1 + 2 + 1 + 1, "bob": 3}
-        for teacher, payload in bad:
+        # one at a time: a put is dropped when the sender's queue is full (Zenoh's default
+        # congestion control), which the 4 MiB payload can cause on a loaded machine
+        so_far: dict[str, int] = {}
+        for (teacher, payload), n in zip(bad, (1, 1, 2, 3, 1, 1), strict=True):
+            so_far[teacher] = so_far.get(teacher, 0) + n
             mallory.publish(keys.answer(S, "r0", teacher), payload)
-        assert wait(lambda: node.rejections == expected, lambda: host.step(0.05))
+            assert wait(lambda: node.rejections == so_far, lambda: host.step(0.05))
+        assert node.rejections == expected
         assert node.n_answers == 0 and store.events("r0") == [] and node.open == open_before
         assert robot_bus.callback_errors == 0
         # alice answers the three queued queries (one QueryBatch) in one AnswerBatch: accepted

@@ -598,3 +598,77 @@ def test_batched_robots_and_a_teacher_pool_on_the_in_memory_bus(tmp_path):
     finally:
         pool.stop()
         net.close()
+
+
+def test_metrics_rows_one_per_accepted_answer_with_every_column(one):
+    import math
+
+    from swarm.plots import REQUIRED_COLUMNS
+
+    one.teacher("bob")
+    one.host.step(0)
+    q0 = one.queries[0][1]
+    one.answer(q0, "b")
+    report = one.host.step(0)
+    q1 = one.queries[-1][1]
+    one.answer(q1, "tie")
+    report2 = one.host.step(0)
+    rows = one.store.metrics()
+    assert [list(r) for r in rows] == [list(REQUIRED_COLUMNS)] * 2
+    assert [(r["teacher"], r["query"]) for r in rows] == [(q0.teacher, 1), (q1.teacher, 2)]
+    for r in rows:
+        assert (r["scenario"], r["learner"], r["seed"], r["robot"]) == (
+            "arena",
+            "fixed-pair",
+            0,
+            "r1",
+        )
+        for col in ("true_utility", "estimated_utility", "goal_met", "teacher_error_rate"):
+            assert math.isnan(r[col])
+    assert [r["query"] for r in report.metrics + report2.metrics] == [1, 2]
+
+
+def test_metrics_rows_of_a_learner_with_truth_carry_its_competence_columns(tmp_path):
+    import math
+
+    from swarm.plots import REQUIRED_COLUMNS
+
+    node = april_node("r1", max_queries=3)
+    net = Net(tmp_path, [node], gossip=False)
+    try:
+        net.teacher("alice")
+        net.host.step(0)
+        for i in range(3):
+            q = [q for _, q in net.queries if q.query_id == f"q0-{i}"][0]
+            net.answer(q, "a" if i % 2 else "b")
+            (row,) = net.host.step(0).metrics
+            assert list(row) == [*REQUIRED_COLUMNS, "competence:alice"]
+            assert row["query"] == i + 1 and row["teacher"] == "alice"
+            assert row["competence:alice"] == node.brain.competence()["alice"]
+            best = node.brain.best
+            assert row["true_utility"] == float(SC.utility(best.demo))
+            assert row["goal_met"] == int(bool(SC.goal_met(best.demo)))
+            assert 0.0 <= row["teacher_error_rate"] <= 1.0
+        stored = net.store.metrics()
+        assert [r["query"] for r in stored] == [1, 2, 3]
+        assert all(not math.isnan(r["true_utility"]) for r in stored)
+    finally:
+        net.close()
+
+
+def test_freeze_gc_freezes_at_start_and_unfreezes_at_stop(tmp_path):
+    import gc
+
+    assert gc.get_freeze_count() == 0
+    hub = InMemoryHub()
+    bus = InMemoryBus(hub)
+    store = ArchiveStore(tmp_path / "a.sqlite")
+    host = RobotHost(bus, S, [fixed_node()], store, freeze_gc=True)
+    try:
+        host.start()
+        assert gc.get_freeze_count() > 0
+    finally:
+        host.stop()
+        bus.close()
+        store.close()
+    assert gc.get_freeze_count() == 0

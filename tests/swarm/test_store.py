@@ -124,3 +124,108 @@ def test_a_batch_with_a_duplicate_falls_back_without_gaps_in_the_numbering(tmp_p
             4,
             5,
         ]
+
+
+def test_metrics_rows_keep_nan_and_infinities_and_read_back_like_json(tmp_path):
+    import json
+    import math
+
+    from swarm.nodes.store import metrics_json
+
+    rows = [
+        {"robot": "r1", "query": 1, "true_utility": math.nan, "goal_met": 1, "x": 0.1},
+        {"robot": "r1", "query": 2, "true_utility": math.inf, "e": -math.inf, "s": "null"},
+        {"robot": "r2", "query": 1, "f": np.float64(2.5), "g": np.float64("nan")},  # json.dumps
+    ]
+    for row in rows:
+        text = metrics_json(row)
+        assert json.loads(text).keys() == row.keys()
+        assert json.dumps(json.loads(text)) == json.dumps(row)  # NaN, Infinity as json writes
+    assert metrics_json(rows[1]) == (
+        '{"robot":"r1","query":2,"true_utility":Infinity,"e":-Infinity,"s":"null"}'
+    )
+    with pytest.raises(TypeError):
+        metrics_json({"n": np.int64(3)})  # what json.dumps refuses is refused
+    with ArchiveStore(tmp_path / "a.sqlite") as store:
+        store.add_metrics([(r["robot"], r["query"], r) for r in rows])
+        back = store.metrics()
+    assert [(r["robot"], r["query"]) for r in back] == [("r1", 1), ("r1", 2), ("r2", 1)]
+    assert math.isnan(back[0]["true_utility"]) and back[0]["x"] == 0.1
+    assert back[1]["true_utility"] == math.inf and back[1]["e"] == -math.inf
+    assert back[2]["f"] == 2.5 and math.isnan(back[2]["g"])
+
+
+def test_answer_event_equals_the_dataclass_built_event():
+    import dataclasses
+
+    from swarm.nodes.store import answer_event
+
+    phi_a, phi_b, theta = np.array([0.5, 0.5]), np.array([1.0, 0.0]), np.array([3.0])
+    fast = answer_event("r1", "q0-3", "alice", "tie", phi_a, phi_b, theta, None, b"a", b"b", 7.5)
+    slow = StoredEvent(
+        robot="r1",
+        kind="answer",
+        query_id="q0-3",
+        source="r1",
+        teacher="alice",
+        verdict="tie",
+        weight=1.0,
+        competence=None,
+        a_phi=phi_a,
+        b_phi=phi_b,
+        a_theta=theta,
+        b_theta=None,
+        a_demo=b"a",
+        b_demo=b"b",
+        at=7.5,
+    )
+    for f in dataclasses.fields(StoredEvent):
+        assert getattr(fast, f.name) is getattr(slow, f.name) or (
+            getattr(fast, f.name) == getattr(slow, f.name)
+        ), f.name
+    assert list(vars(fast)) == list(vars(slow))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.verdict = "a"  # type: ignore[misc]
+
+
+def test_checkpoint_copies_the_committed_wal_into_the_database(tmp_path):
+    with ArchiveStore(tmp_path / "a.sqlite", checkpoint_period_s=None) as store:
+        assert store._db.execute("PRAGMA wal_autocheckpoint").fetchone()[0] == 1000
+        store.commit([event("r1", f"q0-{i}") for i in range(50)])
+        frames, copied = store.checkpoint()
+        assert frames > 0 and copied == frames
+        assert store.background_checkpoints == 0
+    # a fresh connection that ignores the WAL sees every row in the database file itself
+    db = sqlite3.connect(f"file:{tmp_path / 'a.sqlite'}?mode=ro", uri=True)
+    assert db.execute("SELECT COUNT(*) FROM events").fetchone()[0] == 50
+    db.close()
+
+
+def test_the_background_thread_checkpoints_after_commits_and_stops_on_close(tmp_path):
+    import threading
+    import time
+
+    store = ArchiveStore(tmp_path / "a.sqlite", checkpoint_period_s=0.01)
+    name = "checkpoint:a.sqlite"
+    try:
+        assert store._db.execute("PRAGMA wal_autocheckpoint").fetchone()[0] == 0
+        assert name in [t.name for t in threading.enumerate()]
+        store.commit([event("r1", f"q0-{i}") for i in range(50)])
+        for _ in range(1000):  # until the thread has run once (bounded; not a timing check)
+            if store.background_checkpoints:
+                break
+            time.sleep(0.01)
+        assert store.background_checkpoints >= 1
+        frames, copied = store.checkpoint()
+        assert copied == frames  # nothing was left to copy
+        assert [e.query_id for e in store.events("r1")] == [f"q0-{i}" for i in range(50)]
+    finally:
+        store.close()
+    assert name not in [t.name for t in threading.enumerate()]
+    store.close()  # idempotent
+
+
+@pytest.mark.parametrize("period", [0, -1.0, float("nan"), float("inf"), True, "1"])
+def test_checkpoint_period_is_validated(tmp_path, period):
+    with pytest.raises(ValueError, match="checkpoint_period_s must be a positive number"):
+        ArchiveStore(tmp_path / "a.sqlite", checkpoint_period_s=period)

@@ -26,6 +26,15 @@ def test_throughput_loses_nothing(batch):
 
 
 @pytest.mark.timeout(60)
+def test_throughput_freezes_the_gc_only_while_it_runs():
+    import gc
+
+    res = bench_throughput(robots=2, teachers=1, seconds=0.3, max_open=2, freeze_gc=True)
+    assert res["freeze_gc"] is True and res["lost"] == 0 and res["answered"] > 0
+    assert gc.get_freeze_count() == 0  # the host's stop unfroze it
+
+
+@pytest.mark.timeout(60)
 def test_gossip_reports_both_arms():
     res = bench_gossip(robots=2, queries=2, seeds=(0,), horizon=30, popsize=4, generations=1)
     for arm in ("with_gossip", "without_gossip"):
