@@ -9,8 +9,9 @@ def test_quartiles_by_hand():
     assert ra.quartiles([1, 2, 3, 4, 5]) == (2.0, 3.0, 4.0)
 
 
-def test_reproduce_april_smoke_and_resume(tmp_path, capsys):
-    args = ra.Args(
+def _args(tmp_path, **kw) -> ra.Args:
+    """A tiny maze reproduction: APRIL and random queries, the oracle, no stop at the goal."""
+    base = dict(
         scenarios=("maze",),
         learners=("april", "random"),
         teachers=("oracle",),
@@ -21,6 +22,11 @@ def test_reproduce_april_smoke_and_resume(tmp_path, capsys):
         out=str(tmp_path),
         stop_at_goal=False,
     )
+    return ra.Args(**{**base, **kw})
+
+
+def test_reproduce_april_smoke_and_resume(tmp_path, capsys):
+    args = _args(tmp_path)
     rows = ra.main(args)
     by = {r["learner"]: r for r in rows}
     assert by["april"]["budget"] == 2 and by["random"]["budget"] == 3
@@ -42,16 +48,10 @@ def test_reproduce_april_smoke_and_resume(tmp_path, capsys):
 def test_overrides_and_learner_params_reach_the_runs(tmp_path):
     import pytest
 
-    args = ra.Args(
-        scenarios=("maze",),
-        learners=("april", "random"),
-        teachers=("oracle",),
+    args = _args(
+        tmp_path,
         seeds=1,
-        queries=2,
         baseline_queries=2,
-        jobs=1,
-        out=str(tmp_path),
-        stop_at_goal=False,
         scenario_overrides={"horizon": 40},
         learner_params={"april": {"C": 5.0, "popsize": 4, "generations": 1}},
     )
