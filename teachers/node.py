@@ -5,7 +5,11 @@ A `TeacherNode` subscribes to ``query/<teacher>/*``, then declares its livelines
 subscription routed). The bus callback only enqueues ``(node, key, payload, arrival time)``; the
 node's loop (`TeacherNode.poll`, or a host stepping several nodes through a shared inbox) does
 the work: decode and validate, apply the acceptance rules of `docs/protocol.md` section 7, judge,
-and put one `Answer` on ``answer/<robot>/<teacher>``. A `QueryBatch` (the batch extension,
+and put one `Answer` on ``answer/<robot>/<teacher>``. With ``answer_in_callback`` (opt-in, for
+teachers that answer at once, such as simulated ones) the callback does that work itself, under
+the node's lock, which saves the hand-off to the loop's thread (about 80 us of a 630 us round
+trip measured by ``tools/bench_protocol.py latency``) but blocks the session's delivery thread
+while the teacher judges. A `QueryBatch` (the batch extension,
 `docs/protocol.md` 5.6) is answered in kind: its envelope passes rules 1-2 as a whole, each of
 its queries passes rules 3-5 on its own (a refused one is counted and left out), and the verdicts
 sent go back as one `AnswerBatch` (nothing is sent when none is).
@@ -47,7 +51,7 @@ from protocol.bus import Bus, Handle, drain
 from protocol.codec import decode, encode, msg_to_demo
 from protocol.demonstration import Demonstration
 from protocol.errors import ProtocolError
-from protocol.messages import Answer, AnswerBatch, Query, QueryBatch
+from protocol.messages import Answer, AnswerBatch, Query, QueryBatch, is_identifier
 from teachers.base import Teacher, Verdict
 
 __all__ = [
@@ -96,6 +100,16 @@ class TeacherNode:
         inbox: a queue shared with other nodes (a host loop drains it and calls `handle`);
             None: the node's own queue, drained by `poll`.
         clock: Unix time source [s].
+        answer_in_callback: handle each query in the bus callback (under the node's lock)
+            instead of queueing it; `poll` then only waits, returns the answers sent since the
+            previous call and raises what a callback met (`TeacherQuit` included). Only for
+            teachers that answer at once: a `HumanTeacher` is refused.
+        quit_event: set when a teacher quits inside a callback (``answer_in_callback``);
+            None: the node's own.
+
+    Raises:
+        ValueError: ``teacher`` is not a `Teacher`, an id is invalid, or
+            ``answer_in_callback`` with a `HumanTeacher`.
 
     Attributes:
         answered: answers sent.
@@ -114,9 +128,16 @@ class TeacherNode:
         scenario: str | None = None,
         inbox: queue.SimpleQueue[InboxItem] | None = None,
         clock: Callable[[], float] = time.time,
+        answer_in_callback: bool = False,
+        quit_event: threading.Event | None = None,
     ) -> None:
         if not isinstance(teacher, Teacher):
             raise ValueError(f"teacher must be a Teacher, got {type(teacher).__name__}")
+        if answer_in_callback and isinstance(teacher, HumanTeacher):
+            raise ValueError(
+                "answer_in_callback is for teachers that answer at once, got a HumanTeacher "
+                "(it would block the bus's delivery thread while the person decides)"
+            )
         keys.alive_teacher(swarm_id, teacher.teacher_id)  # validates both ids
         self.bus = bus
         self.swarm_id = swarm_id
@@ -132,8 +153,16 @@ class TeacherNode:
         self.late = 0
         self.last_error = ""
         self._seen: OrderedDict[tuple[str, str], None] = OrderedDict()
+        self._query_prefix = keys.queries_for(swarm_id, self.teacher_id)[:-1]
+        self._answer_keys: dict[str, str] = {}
         self._handles: list[Handle] = []
         self._log = _RateLimitedLog()
+        self.answer_in_callback = bool(answer_in_callback)
+        """Queries are handled in the bus callback (constructor argument)."""
+        self.quit_event = threading.Event() if quit_event is None else quit_event
+        self._lock = threading.Lock()
+        self._error: BaseException | None = None
+        self._polled = 0
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -146,8 +175,9 @@ class TeacherNode:
         def on_query(key: str, payload: bytes) -> None:
             put((self, key, payload, clock()))
 
+        callback = self._handle_in_callback if self.answer_in_callback else on_query
         self._handles.append(
-            self.bus.subscribe(keys.queries_for(self.swarm_id, self.teacher_id), on_query)
+            self.bus.subscribe(keys.queries_for(self.swarm_id, self.teacher_id), callback)
         )
         self._handles.append(
             self.bus.declare_liveliness(keys.alive_teacher(self.swarm_id, self.teacher_id))
@@ -166,15 +196,38 @@ class TeacherNode:
 
     # ------------------------------------------------------------------ work
 
+    def _handle_in_callback(self, key: str, payload: bytes) -> None:
+        """``answer_in_callback``: `handle` on the bus's thread; keep what it raised for `poll`."""
+        arrived = self.clock()
+        with self._lock:
+            if self.quit_event.is_set() or self._error is not None:
+                return  # the teacher quit or failed: nothing more is answered
+            try:
+                self.handle(key, payload, arrived)
+            except Exception as err:  # TeacherQuit included: raised again by poll
+                self._error = err
+                self.quit_event.set()
+
     def poll(self, timeout: float = 0.1) -> int:
         """Handle every queued query (waiting up to ``timeout`` [s] for the first).
 
+        With ``answer_in_callback`` nothing is queued: wait up to ``timeout`` [s] for the
+        teacher to quit or fail.
+
         Returns:
-            The number of answers sent.
+            The number of answers sent (since the previous call, with ``answer_in_callback``).
 
         Raises:
             TeacherQuit: the teacher asked to stop.
+            Exception: with ``answer_in_callback``, what handling a query raised in a callback.
         """
+        if self.answer_in_callback:
+            self.quit_event.wait(timeout)
+            with self._lock:
+                if self._error is not None:
+                    raise self._error
+                sent, self._polled = self.answered - self._polled, self.answered
+            return sent
         if not self.own_inbox:
             raise ValueError("this node shares its inbox: the host that owns it calls handle()")
         return sum(
@@ -210,14 +263,25 @@ class TeacherNode:
             TeacherQuit: the teacher asked to stop.
         """
         now = self.clock() if arrived_at is None else arrived_at
+        # the common case: a key under this node's own prefix whose rest is one id (what
+        # keys.parse would accept as this swarm's query for this teacher), without parsing
+        prefix = self._query_prefix
+        robot = key[len(prefix) :] if type(key) is str and key.startswith(prefix) else ""
+        if not (robot and is_identifier(robot)):
+            try:
+                parsed = keys.parse(key)
+            except ProtocolError as err:
+                return self._reject("?", f"bad key: {err}")
+            robot = parsed.fields.get("robot", "?")
+            try:
+                if parsed.kind != "query" or parsed.fields["teacher"] != self.teacher_id:
+                    raise ProtocolError(
+                        f"key {key!r} is not a query for teacher {self.teacher_id!r}"
+                    )
+                raise ProtocolError(f"query of swarm {parsed.fields['swarm']!r}")
+            except ProtocolError as err:
+                return self._reject(robot, str(err))
         try:
-            parsed = keys.parse(key)
-        except ProtocolError as err:
-            return self._reject("?", f"bad key: {err}")
-        robot = parsed.fields.get("robot", "?")
-        try:
-            if parsed.kind != "query" or parsed.fields["teacher"] != self.teacher_id:
-                raise ProtocolError(f"key {key!r} is not a query for teacher {self.teacher_id!r}")
             msg = decode(payload, (Query, QueryBatch))
             what = type(msg).__name__
             if msg.teacher != self.teacher_id:
@@ -226,8 +290,6 @@ class TeacherNode:
                 raise ProtocolError(
                     f"{what}.robot {msg.robot!r} disagrees with the key's {robot!r}"
                 )
-            if parsed.fields["swarm"] != self.swarm_id:
-                raise ProtocolError(f"query of swarm {parsed.fields['swarm']!r}")
         except ProtocolError as err:
             return self._reject(robot, str(err))
         if type(msg) is Query:
@@ -242,7 +304,7 @@ class TeacherNode:
             batch = None
             if answers:
                 batch = AnswerBatch(robot=robot, teacher=self.teacher_id, answers=answers)
-                self.bus.publish(keys.answer(self.swarm_id, robot, self.teacher_id), encode(batch))
+                self.bus.publish(self._answer_key(robot), encode(batch))
         return batch
 
     def _answer_one(self, q: Query, now: float, publish: bool = True) -> Answer | None:
@@ -272,10 +334,17 @@ class TeacherNode:
             answered_at=answered_at,
         )
         if publish:
-            self.bus.publish(keys.answer(self.swarm_id, q.robot, self.teacher_id), encode(answer))
+            self.bus.publish(self._answer_key(q.robot), encode(answer))
         self.answered += 1
         self.answered_by_robot[q.robot] = self.answered_by_robot.get(q.robot, 0) + 1
         return answer
+
+    def _answer_key(self, robot: str) -> str:
+        """``answer/<robot>/<teacher>`` of this swarm (built once per robot)."""
+        key = self._answer_keys.get(robot)
+        if key is None:
+            key = self._answer_keys[robot] = keys.answer(self.swarm_id, robot, self.teacher_id)
+        return key
 
     def judge(self, q: Query) -> Verdict:
         """The teacher's verdict on a validated query (a and b as the robot sent them)."""
@@ -306,20 +375,38 @@ class TeacherPool:
         swarm_id: the swarm's id.
         teachers: what judges, one node each.
         scenario: passed to every node.
+        answer_in_callback: passed to every node (`TeacherNode`); `poll` then waits for a
+            teacher to quit or fail and raises what it met.
 
     Attributes:
         nodes: the `TeacherNode` s, by teacher id.
     """
 
     def __init__(
-        self, bus: Bus, swarm_id: str, teachers: list[Teacher], *, scenario: str | None = None
+        self,
+        bus: Bus,
+        swarm_id: str,
+        teachers: list[Teacher],
+        *,
+        scenario: str | None = None,
+        answer_in_callback: bool = False,
     ) -> None:
         ids = [t.teacher_id for t in teachers]
         if len(set(ids)) != len(ids):
             raise ValueError(f"teacher ids must be unique, got {ids}")
         self.inbox: queue.SimpleQueue[InboxItem] = queue.SimpleQueue()
+        self.answer_in_callback = bool(answer_in_callback)
+        self._quit = threading.Event()
         self.nodes = {
-            t.teacher_id: TeacherNode(bus, swarm_id, t, scenario=scenario, inbox=self.inbox)
+            t.teacher_id: TeacherNode(
+                bus,
+                swarm_id,
+                t,
+                scenario=scenario,
+                inbox=self.inbox,
+                answer_in_callback=self.answer_in_callback,
+                quit_event=self._quit,
+            )
             for t in teachers
         }
         self._thread: threading.Thread | None = None
@@ -331,7 +418,14 @@ class TeacherPool:
         return self
 
     def poll(self, timeout: float = 0.1) -> int:
-        """Handle every queued query of every node (waiting up to ``timeout`` [s] for one)."""
+        """Handle every queued query of every node (waiting up to ``timeout`` [s] for one).
+
+        With ``answer_in_callback``: wait up to ``timeout`` [s] for a teacher to quit or fail,
+        raise what it met, else return the answers sent since the previous call.
+        """
+        if self.answer_in_callback:
+            self._quit.wait(timeout)
+            return sum(node.poll(0) for node in self.nodes.values())
         return sum(
             _n_answers(node.handle(key, payload, arrived))
             for node, key, payload, arrived in drain(self.inbox, timeout)

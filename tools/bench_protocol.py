@@ -11,7 +11,9 @@ Three measurements (``python tools/bench_protocol.py --help``):
   (taken before the query is built) to the moment the robot loop has committed the answer to
   SQLite and counted it (`StepReport.counted_at`); ``nodes_round_trip_to_step_end`` is the same
   to the end of that loop iteration (which also sends the next query and writes the metrics
-  row), the definition used before.
+  row), the definition used before. The teachers answer in their bus callback
+  (`TeacherPool` ``answer_in_callback``, for teachers that answer at once); ``--queued-teachers``
+  measures the default instead, where the callback queues the query for the pool's loop.
 - ``throughput``: 100 robots in this process, 20 teachers in a second one, for a fixed time:
   answers per second, and the accounting ``sent = answered + reassigned + open at the end``
   (nothing lost). The robots use a trivial query source (`FixedPairBrain`: one pre-built pair of
@@ -79,14 +81,18 @@ def _zenoh(config: dict[str, Any]) -> Bus:
     return ZenohBus(config)
 
 
-def teacher_process(endpoint: str, n_teachers: int, freeze_gc: bool = False) -> None:
+def teacher_process(
+    endpoint: str, n_teachers: int, freeze_gc: bool = False, answer_in_callback: bool = False
+) -> None:
     """The second process: teachers answering at once, and the raw ping echo.
 
     ``freeze_gc``: `gc.freeze` once the teachers are up (as `RobotHost` ``freeze_gc``).
+    ``answer_in_callback``: the teachers answer in their bus callback (`TeacherPool`).
     """
     sys.setswitchinterval(0.0005)
     bus = _zenoh(session_config(connect=[endpoint]))
-    pool = TeacherPool(bus, SWARM, [AlwaysA(f"t{i}") for i in range(n_teachers)]).start()
+    teachers: list[Teacher] = [AlwaysA(f"t{i}") for i in range(n_teachers)]
+    pool = TeacherPool(bus, SWARM, teachers, answer_in_callback=answer_in_callback).start()
     bus.subscribe("bench/ping", lambda k, p: bus.publish("bench/pong", p))
     if freeze_gc:
         gc.freeze()
@@ -100,9 +106,12 @@ def teacher_process(endpoint: str, n_teachers: int, freeze_gc: bool = False) -> 
         bus.close()
 
 
-def _spawn(endpoint: str, n_teachers: int, freeze_gc: bool = False) -> subprocess.Popen:
+def _spawn(
+    endpoint: str, n_teachers: int, freeze_gc: bool = False, answer_in_callback: bool = False
+) -> subprocess.Popen:
+    flags = [str(int(freeze_gc)), str(int(answer_in_callback))]
     p = subprocess.Popen(
-        [sys.executable, __file__, "_teachers", endpoint, str(n_teachers), str(int(freeze_gc))],
+        [sys.executable, __file__, "_teachers", endpoint, str(n_teachers), *flags],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
@@ -174,12 +183,16 @@ _LATENCY_BLOCK = 50
 """Round trips per block; ping-pong and node blocks alternate."""
 
 
-def bench_latency(n: int = 500) -> dict[str, Any]:
-    """Round trips through the nodes and raw ping-pong, between two processes (module doc)."""
+def bench_latency(n: int = 500, answer_in_callback: bool = True) -> dict[str, Any]:
+    """Round trips through the nodes and raw ping-pong, between two processes (module doc).
+
+    ``answer_in_callback``: the teacher answers in its bus callback (False: it queues the query
+    for its pool's loop, the default of `TeacherPool`).
+    """
     sys.setswitchinterval(0.0005)
     endpoint = free_endpoint()
     router = _zenoh(session_config(mode="router", listen=[endpoint]))
-    proc = _spawn(endpoint, 1)
+    proc = _spawn(endpoint, 1, answer_in_callback=answer_in_callback)
     tmp = tempfile.TemporaryDirectory()
     store = ArchiveStore(Path(tmp.name) / "archive.sqlite")
     host = None
@@ -231,6 +244,7 @@ def bench_latency(n: int = 500) -> dict[str, Any]:
         rawp = _percentiles(raw)
         return {
             "measurement": "latency",
+            "teacher_answers_in_callback": answer_in_callback,
             "nodes_round_trip": nodes,
             "nodes_round_trip_to_step_end": _percentiles(rtt_step),
             "raw_ping_pong": rawp,
@@ -408,12 +422,18 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="throughput: leave the garbage collector as it is (no gc.freeze after start)",
     )
+    p.add_argument(
+        "--queued-teachers",
+        action="store_true",
+        help="latency: the teacher queues each query for its pool's loop (TeacherPool's "
+        "default) instead of answering in the bus callback",
+    )
     p.add_argument("--gossip-queries", type=int, default=30, help="gossip: queries per robot")
     p.add_argument("--gossip-seeds", type=int, default=2, help="gossip: number of seeds")
     args = p.parse_args(argv)
     for what in args.what:
         if what == "latency":
-            res = bench_latency(args.n)
+            res = bench_latency(args.n, not args.queued_teachers)
         elif what == "throughput":
             res = bench_throughput(
                 args.robots,
@@ -433,6 +453,7 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "_teachers":
-        teacher_process(sys.argv[2], int(sys.argv[3]), len(sys.argv) > 4 and sys.argv[4] == "1")
+        flags = [*sys.argv[4:6], "0", "0"]
+        teacher_process(sys.argv[2], int(sys.argv[3]), flags[0] == "1", flags[1] == "1")
         sys.exit(0)
     sys.exit(main())

@@ -9,7 +9,11 @@ one loop (`RobotHost.step`). Zenoh callbacks run on their own threads: here they
    sender;
 2. commit every accepted answer and gossiped constraint to the `ArchiveStore` (SQLite, WAL) in
    one transaction, and only then count it and tell the learner;
-3. gossip each new constraint (not skips) on ``gossip/<robot>``;
+3. gossip each new constraint (not skips) on ``gossip/<robot>``; write the metrics rows of
+   the answers counted (one transaction) and, every ``status_period_s``, refresh each robot's
+   `Status` reply (served by its ``status/<robot>`` queryable, which only returns the last
+   bytes the loop prepared), before asking, so that none of this runs while the answers to
+   the queries asked next come back;
 4. follow the teachers' liveliness tokens: a query whose teacher vanished, or whose deadline
    passed, is closed and its pair asked again, under a new query id, to another live teacher;
 5. ask for new pairs (the learner's ``next_query``; this is where self-training runs) and send
@@ -17,9 +21,7 @@ one loop (`RobotHost.step`). Zenoh callbacks run on their own threads: here they
    when it has one, else the live teacher this robot has the fewest open queries with (then the
    fewest sent, then a per-robot rotation); with ``batch_queries``, one robot's queries for one
    teacher in one iteration go as one `QueryBatch` (`docs/protocol.md` 5.6); robots are visited
-   when they closed a query, when a teacher's token changed, and every `SCAN_PERIOD_S`;
-6. refresh each robot's `Status` reply (served by its ``status/<robot>`` queryable, which only
-   returns the last bytes the loop prepared).
+   when they closed a query, when a teacher's token changed, and every `SCAN_PERIOD_S`.
 
 Verdict convention. A learner's ``next_query()`` returns ``(challenger, incumbent)`` and its
 ``tell`` reads ``a`` as "the challenger is better". On the wire a query's ``a`` is the robot's
@@ -68,6 +70,7 @@ from protocol.messages import (
     Query,
     QueryBatch,
     Status,
+    is_identifier,
 )
 from scenarios.base import Scenario
 from swarm.learners.base import PreferenceLearner
@@ -108,7 +111,8 @@ class Pair:
         a_phi: ``(d,)`` descriptor of ``a``.
         b_phi: ``(d,)`` descriptor of ``b``.
         tries: queries sent for this pair (> 1 after a reassignment).
-        a_bytes: msgpack of ``a_msg`` as stored in the archive (encoded on first use).
+        a_bytes: msgpack of ``a_msg`` as stored in the archive (encoded on first use: the host
+            encodes it once the query is sent, so that the answer's commit does not wait).
         b_bytes: msgpack of ``b_msg`` (encoded on first use).
     """
 
@@ -380,6 +384,7 @@ class RobotNode:
         self._counter = 0
         self._offset = int(hashlib.sha1(robot_id.encode()).hexdigest()[:8], 16)
         self._answer_prefix = keys.answer(swarm_id, robot_id, "x")[:-1]
+        self._query_keys: dict[str, str] = {}
         self.last_error = ""
         self._row_head: dict[str, Any] = {
             "scenario": brain.scenario_name,
@@ -447,17 +452,24 @@ class RobotNode:
         Returns:
             ``(event, pair)`` of each accepted answer, in the sample's order.
         """
-        try:
-            parsed = keys.parse(key)
-        except ProtocolError as err:
-            self.reject(UNKNOWN, f"bad key: {err}")
-            return []
-        teacher = parsed.fields.get("teacher", UNKNOWN)
-        try:
+        # the common case: a key under this robot's own answer prefix whose rest is one id
+        # (what keys.parse accepts as an answer for this robot in this swarm), without parsing
+        prefix = self._answer_prefix
+        teacher = key[len(prefix) :] if type(key) is str and key.startswith(prefix) else ""
+        if not is_identifier(teacher):
+            try:
+                parsed = keys.parse(key)
+            except ProtocolError as err:
+                self.reject(UNKNOWN, f"bad key: {err}")
+                return []
+            teacher = parsed.fields.get("teacher", UNKNOWN)
             if parsed.kind != "answer" or parsed.fields["robot"] != self.robot_id:
-                raise ProtocolError(f"key {key!r} is not an answer for {self.robot_id!r}")
-            if parsed.fields["swarm"] != self.swarm_id:
-                raise ProtocolError(f"answer of swarm {parsed.fields['swarm']!r}")
+                why = f"key {key!r} is not an answer for {self.robot_id!r}"
+            else:
+                why = f"answer of swarm {parsed.fields['swarm']!r}"
+            self.reject(teacher, why)
+            return []
+        try:
             msg = decode(payload, (Answer, AnswerBatch))
             what = type(msg).__name__
             if msg.robot != self.robot_id:
@@ -660,13 +672,20 @@ class RobotNode:
         self.n_sent += 1
         return q
 
+    def _query_key(self, teacher: str) -> str:
+        """``query/<teacher>/<robot>`` of this swarm (built once per teacher)."""
+        key = self._query_keys.get(teacher)
+        if key is None:
+            key = self._query_keys[teacher] = keys.query(self.swarm_id, teacher, self.robot_id)
+        return key
+
     def send(
         self, pair: Pair, now: float, live: Sequence[str], avoid: str | None = None
     ) -> tuple[str, bytes]:
         """Build the query for ``pair`` to a live teacher and open it; return (key, payload)."""
         teacher = self.choose_teacher(pair, live, avoid)
         q = self._open_query(pair, teacher, now)
-        return keys.query(self.swarm_id, teacher, self.robot_id), encode(q)
+        return self._query_key(teacher), encode(q)
 
     def send_batched(
         self, pairs: Sequence[Pair], now: float, live: Sequence[str]
@@ -692,7 +711,7 @@ class RobotNode:
             groups.setdefault(teacher, []).append(self._open_query(pair, teacher, now))
         out = []
         for teacher, queries in groups.items():
-            key = keys.query(self.swarm_id, teacher, self.robot_id)
+            key = self._query_key(teacher)
             for i in range(0, len(queries), MAX_BATCH):
                 out.extend((key, p) for p in self._encode_queries(queries[i : i + MAX_BATCH]))
         return out
@@ -931,9 +950,11 @@ class RobotHost:
                 report.gossip += 1
         if report.answers:
             report.counted_at = self.clock()
-        self._ask(report)
+        # bookkeeping before asking: done now, it does not hold the GIL while the next answers
+        # arrive (their callbacks wait for it), so it stays out of the next queries' round trips
         report.metrics = self._flush_metrics()
         self._refresh_status()
+        self._ask(report)
         return report
 
     def _check_gossip(
@@ -1007,13 +1028,17 @@ class RobotHost:
                     for key, payload in node.send_batched(pairs, self.clock(), live):
                         self._publish(key, payload)
                     report.sent += len(pairs)
+                    for pair in pairs:  # encoded now, while the queries travel, not on arrival
+                        pair.demo_bytes()
                 continue
             while node.waiting:
                 pair = node.waiting.popleft()
                 self._publish(*node.send(pair, now, live))
+                pair.demo_bytes()
                 report.sent += 1
             for pair in node.new_pairs():
                 self._publish(*node.send(pair, self.clock(), live))
+                pair.demo_bytes()
                 report.sent += 1
 
     def _publish(self, key: str, payload: bytes) -> None:

@@ -256,9 +256,11 @@ class ArchiveStore:
         """Store events in one transaction; return those stored, with their ``seq``.
 
         An event whose ``(robot, source, query_id)`` is already stored is a duplicate: it is
-        left out of the result (and of the archive). The common case (no duplicate) is one
-        multi-row ``INSERT``; when the row count shows a duplicate, that transaction is rolled
-        back and the events are inserted one by one.
+        left out of the result (and of the archive). One event is one ``INSERT OR IGNORE`` in
+        autocommit mode (its own transaction, committed when the call returns). Several: the
+        common case (no duplicate) is one multi-row ``INSERT`` in one transaction; when the row
+        count shows a duplicate, that transaction is rolled back and the events are inserted
+        one by one.
 
         Multi-row statements rather than ``executemany``: one statement step (and one GIL
         release) per up to 256 rows instead of one per row; measured 12.4 rather than 14.4 us
@@ -268,6 +270,8 @@ class ArchiveStore:
             return []
         for ev in events:
             _check(ev)
+        if len(events) == 1:
+            return self._insert_one(events[0])
         try:
             stored = self._insert_all(events)
             if stored is None:
@@ -277,6 +281,22 @@ class ArchiveStore:
             self._next_seq.clear()  # a rolled-back transaction used some numbers
             raise
         return stored
+
+    def _insert_one(self, ev: StoredEvent) -> list[StoredEvent]:
+        """One event: a single ``INSERT OR IGNORE`` in autocommit mode, its own transaction
+        (no ``BEGIN``/``COMMIT`` round trips; a duplicate inserts nothing, no rollback)."""
+        seq = self._seq(ev.robot)
+        try:
+            inserted = self._db.execute(_INSERT, _row(ev, seq)).rowcount
+        except BaseException:
+            self._next_seq.clear()
+            raise
+        if self._checkpointer is not None:
+            self._checkpointer.dirty = True
+        if inserted != 1:
+            return []
+        self._next_seq[ev.robot] = seq + 1
+        return [_with_seq(ev, seq)]
 
     def _insert_all(self, events: Sequence[StoredEvent]) -> list[StoredEvent] | None:
         """Insert every event in one transaction; None (rolled back) if any was a duplicate."""

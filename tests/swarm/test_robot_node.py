@@ -204,6 +204,32 @@ def test_unknown_query_and_stale_answers_are_rejected(one):
     assert one.store.events("r1") == []
 
 
+@pytest.mark.parametrize(
+    ("key", "claimed", "why"),
+    [
+        ("swarm/s2/answer/r1/alice", "alice", "answer of swarm 's2'"),
+        ("swarm/s1/answer/r2/alice", "alice", "is not an answer for 'r1'"),
+        ("swarm/s1/query/alice/r1", "alice", "is not an answer for 'r1'"),
+        ("swarm/s1/answer/r1/al ice", "_unknown", "bad key"),
+        ("swarm/s1/answer/r1/alice/x", "_unknown", "bad key"),
+        ("swarm/s1/answer/r1/", "_unknown", "bad key"),
+        ("swarm/s1/answer/r1/" + "a" * 65, "_unknown", "bad key"),
+    ],
+)
+def test_answers_under_another_key_are_refused_before_decoding(one, key, claimed, why):
+    node = one.host.robots[0]
+    q = one.queries[0][1]
+    payload = encode(
+        Answer(query_id=q.query_id, robot="r1", teacher="alice", verdict="a", answered_at=1.0)
+    )
+    assert node.check_answer(key, payload, 1000.0) == []
+    assert node.rejections == {claimed: 1} and why in node.last_error
+    assert list(node.open) == ["q0-0"]
+    # the same answer under its own key is accepted
+    ((ev, _),) = node.check_answer(keys.answer(S, "r1", "alice"), payload, 1000.0)
+    assert (ev.query_id, ev.teacher, ev.verdict) == ("q0-0", "alice", "a")
+
+
 def test_deadline_passes_then_the_pair_goes_to_another_teacher(one):
     one.teacher("bob")
     one.host.step(0)

@@ -71,6 +71,28 @@ def test_duplicates_are_not_stored_twice(tmp_path):
         assert store.has("r1", "r2", "q0-0") and not store.has("r1", "r3", "q0-0")
 
 
+def test_one_event_commits_alone_and_a_duplicate_of_it_is_left_out(tmp_path):
+    with ArchiveStore(tmp_path / "a.sqlite") as store:
+        assert store.commit([event("r1", "q0-0")])[0].seq == 0
+        assert store.commit([event("r1", "q0-0", verdict="b")]) == []  # a duplicate
+        (stored,) = store.commit([event("r1", "q0-1", verdict="tie")])
+        assert (stored.query_id, stored.seq, stored.verdict) == ("q0-1", 1, "tie")
+        assert [(e.query_id, e.seq, e.verdict) for e in store.events("r1")] == [
+            ("q0-0", 0, "a"),
+            ("q0-1", 1, "tie"),
+        ]
+        with pytest.raises(ValueError, match=re.escape("weight must be in (0, 1]")):
+            store.commit([event("r1", "q0-2", weight=0.0)])
+        assert store.commit([event("r1", "q0-2")])[0].seq == 2
+    db = sqlite3.connect(tmp_path / "a.sqlite")  # committed: another connection reads it
+    assert db.execute("SELECT query_id, seq FROM events ORDER BY seq").fetchall() == [
+        ("q0-0", 0),
+        ("q0-1", 1),
+        ("q0-2", 2),
+    ]
+    db.close()
+
+
 def test_a_failed_transaction_stores_nothing(tmp_path):
     with ArchiveStore(tmp_path / "a.sqlite") as store:
         with pytest.raises(ValueError, match=re.escape("verdict must be one of a, b, tie, skip")):

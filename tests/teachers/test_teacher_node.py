@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from protocol.bus import InMemoryBus, InMemoryHub
 from protocol.codec import decode, encode, msg_to_demo
 from protocol.messages import Answer, AnswerBatch, DemonstrationMsg, Query, QueryBatch
 from teachers import Oracle, SimulatedTeacher
+from teachers.base import Teacher
 from teachers.node import (
     HumanTeacher,
     TeacherNode,
@@ -158,7 +161,7 @@ def test_pool_serves_several_teachers_from_one_inbox():
     teachers = [SimulatedTeacher(t, ARENA.utility, Oracle(), seed=0) for t in ("alice", "bob")]
     pool = TeacherPool(tb, S, teachers).start()
     try:
-        now = __import__("time").time()
+        now = time.time()
         rb.publish(keys.query(S, "bob", "r1"), encode(query(teacher="bob", sent_at=now)))
         rb.publish(keys.query(S, "alice", "r1"), encode(query(sent_at=now)))
         assert pool.poll(0) == 2
@@ -343,5 +346,121 @@ def test_a_teacher_quitting_mid_batch_still_sends_the_verdicts_it_gave():
         assert (sent.query_id, sent.verdict) == ("q0-0", "a") and node.answered == 1
     finally:
         node.stop()
+        tb.close()
+        rb.close()
+
+
+@pytest.mark.parametrize(
+    ("key", "claimed", "why"),
+    [
+        ("swarm/s2/query/alice/r1", "r1", "query of swarm 's2'"),
+        ("swarm/s1/query/bob/r1", "r1", "is not a query for teacher 'alice'"),
+        ("swarm/s1/answer/r1/alice", "r1", "is not a query for teacher 'alice'"),
+        ("swarm/s1/query/alice/r 1", "?", "bad key"),
+        ("swarm/s1/query/alice/r1/x", "?", "bad key"),
+        ("swarm/s1/query/alice/", "?", "bad key"),
+    ],
+)
+def test_queries_under_another_key_are_refused(net, key, claimed, why):
+    assert net.node.handle(key, encode(query()), 1001.0) is None
+    assert net.node.rejected == {claimed: 1} and why in net.node.last_error
+    assert net.answers == []
+    # the same query under its own key is answered
+    assert net.node.handle(keys.query(S, "alice", "r1"), encode(query()), 1001.0).verdict == "a"
+
+
+class _Scripted(Teacher):
+    """Answers from a script: a verdict, ``quit`` (raise TeacherQuit) or ``bad`` (not a verdict)."""
+
+    def __init__(self, teacher_id: str, script: list[str]) -> None:
+        self.teacher_id = teacher_id
+        self.script = iter(script)
+
+    def judge(self, a, b) -> str:
+        step = next(self.script)
+        if step == "quit":
+            raise TeacherQuit("scripted")
+        return "maybe" if step == "bad" else step
+
+
+def _callback_net(script: list[str]):
+    hub = InMemoryHub()
+    tb, rb = InMemoryBus(hub), InMemoryBus(hub)
+    got: list[Answer] = []
+    rb.subscribe("swarm/s1/answer/r1/*", lambda k, p: got.append(decode(p, Answer)))
+    node = TeacherNode(
+        tb, S, _Scripted("alice", script), clock=lambda: 1001.0, answer_in_callback=True
+    ).start()
+    return tb, rb, node, got
+
+
+def test_answer_in_callback_answers_on_arrival_and_poll_counts_what_was_sent():
+    tb, rb, node, got = _callback_net(["a", "b", "tie"])
+    try:
+        key = keys.query(S, "alice", "r1")
+        rb.publish(key, encode(query()))
+        rb.publish(key, encode(query(qid="q0-1")))
+        # answered inside the publish (the in-memory bus delivers synchronously), no poll
+        assert [(a.query_id, a.verdict) for a in got] == [("q0-0", "a"), ("q0-1", "b")]
+        assert node.poll(0) == 2 and node.poll(0) == 0
+        rb.publish(key, encode(query()))  # a duplicate: rejected, as in the queued mode
+        rb.publish(key, encode(batch(query(qid="q0-2"))))
+        assert node.rejected == {"r1": 1} and node.answered == 3 and node.poll(0) == 1
+        assert node.inbox.empty()
+    finally:
+        node.stop()
+        tb.close()
+        rb.close()
+
+
+@pytest.mark.parametrize(
+    ("script", "error", "match"),
+    [(["a", "quit", "a"], TeacherQuit, "scripted"), (["a", "bad", "a"], ValueError, "maybe")],
+)
+def test_answer_in_callback_keeps_a_quit_or_error_for_poll_and_answers_nothing_more(
+    script, error, match
+):
+    tb, rb, node, got = _callback_net(script)
+    try:
+        key = keys.query(S, "alice", "r1")
+        for i in range(3):
+            rb.publish(key, encode(query(qid=f"q0-{i}")))
+        assert [a.query_id for a in got] == ["q0-0"] and node.answered == 1
+        assert tb.callback_errors == 0 and node.quit_event.is_set()
+        with pytest.raises(error, match=match):
+            node.poll(0)
+        with pytest.raises(error, match=match):  # and again: the node stays stopped
+            node.poll(0)
+        if error is TeacherQuit:
+            node.run(threading.Event())  # returns at once: the teacher quit
+    finally:
+        node.stop()
+        tb.close()
+        rb.close()
+
+
+def test_answer_in_callback_refuses_a_human_and_serves_a_pool():
+    hub = InMemoryHub()
+    tb, rb = InMemoryBus(hub), InMemoryBus(hub)
+    with pytest.raises(ValueError, match="HumanTeacher"):
+        TeacherNode(tb, S, HumanTeacher("alice"), answer_in_callback=True)
+    got = []
+    rb.subscribe("swarm/s1/answer/r1/*", lambda k, p: got.append(k))
+    pool = TeacherPool(
+        tb, S, [_Scripted("alice", ["a", "quit"]), _Scripted("bob", ["b"])], answer_in_callback=True
+    ).start()
+    try:
+        now = time.time()
+        rb.publish(keys.query(S, "bob", "r1"), encode(query(teacher="bob", sent_at=now)))
+        rb.publish(keys.query(S, "alice", "r1"), encode(query(sent_at=now)))
+        assert got == ["swarm/s1/answer/r1/bob", "swarm/s1/answer/r1/alice"]
+        assert pool.poll(0) == 2 and pool.answered == {"alice": 1, "bob": 1}
+        rb.publish(keys.query(S, "alice", "r1"), encode(query(qid="q0-1", sent_at=now)))  # quits
+        pool.run(threading.Event())  # returns: a teacher quit (stop was never set)
+        q = query(qid="q0-1", teacher="bob", sent_at=now)
+        rb.publish(keys.query(S, "bob", "r1"), encode(q))
+        assert len(got) == 2 and pool.answered == {"alice": 1, "bob": 1}  # the pool stopped
+    finally:
+        pool.stop()
         tb.close()
         rb.close()
