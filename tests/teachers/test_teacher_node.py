@@ -464,3 +464,30 @@ def test_answer_in_callback_refuses_a_human_and_serves_a_pool():
         pool.stop()
         tb.close()
         rb.close()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    payload=st.one_of(
+        st.binary(max_size=200),
+        st.builds(
+            lambda b, i, x: b[:i] + bytes([x]) + b[i + 1 :],
+            st.just(encode(query())),
+            st.integers(0, 400),
+            st.integers(0, 255),
+        ),
+    )
+)
+def test_answer_in_callback_survives_random_and_mutated_payloads(payload):
+    # the verdict script is long enough for every valid mutation; a bad payload must neither
+    # raise out of the callback (publish returns) nor answer, only count a rejection
+    tb, rb, node, got = _callback_net(["a"] * 4)
+    try:
+        rb.publish(keys.query(S, "alice", "r1"), payload)
+        assert node.n_rejected + node.answered == 1
+        assert len(got) == node.answered
+        node.poll(0)  # no error was kept for the loop
+    finally:
+        node.stop()
+        tb.close()
+        rb.close()
