@@ -131,20 +131,22 @@ def test_rejects_what_section_7_refuses(net, q, key, why):
     assert why in net.node.last_error
 
 
+#: random bytes, and a valid query with one byte changed
+QUERY_PAYLOADS = st.one_of(
+    st.binary(max_size=200),
+    st.builds(
+        lambda b, i, x: b[:i] + bytes([x]) + b[i + 1 :],
+        st.just(encode(query())),
+        st.integers(0, 400),
+        st.integers(0, 255),
+    ),
+)
+
+
 @settings(
     max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
-@given(
-    payload=st.one_of(
-        st.binary(max_size=200),
-        st.builds(
-            lambda b, i, x: b[:i] + bytes([x]) + b[i + 1 :],
-            st.just(encode(query())),
-            st.integers(0, 400),
-            st.integers(0, 255),
-        ),
-    )
-)
+@given(payload=QUERY_PAYLOADS)
 def test_random_and_mutated_payloads_never_crash_and_are_counted(net, payload):
     before = net.node.n_rejected + net.node.answered
     net.put(payload)
@@ -467,17 +469,7 @@ def test_answer_in_callback_refuses_a_human_and_serves_a_pool():
 
 
 @settings(max_examples=200, deadline=None)
-@given(
-    payload=st.one_of(
-        st.binary(max_size=200),
-        st.builds(
-            lambda b, i, x: b[:i] + bytes([x]) + b[i + 1 :],
-            st.just(encode(query())),
-            st.integers(0, 400),
-            st.integers(0, 255),
-        ),
-    )
-)
+@given(payload=QUERY_PAYLOADS)
 def test_answer_in_callback_survives_random_and_mutated_payloads(payload):
     # the verdict script is long enough for every valid mutation; a bad payload must neither
     # raise out of the callback (publish returns) nor answer, only count a rejection
