@@ -497,6 +497,35 @@ class IBPSLearner(PreferenceLearner):
         self._learn((ia, ib), verdict, tid)
         return self
 
+    def restore_calibration(
+        self, teacher: str, phi_a: np.ndarray, phi_b: np.ndarray
+    ) -> IBPSLearner:
+        """Make a stored calibration query pending again (resuming from an archive).
+
+        The pair is the most recent answered pair whose descriptors are ``(phi_a, phi_b)`` in
+        that order and that ``teacher`` has not answered; answer it with
+        :meth:`tell_calibration` as when it was first asked.
+
+        Raises:
+            ValueError: no such pair (the archive does not match this learner's history).
+        """
+        self._check_started()
+        a = np.asarray(phi_a, dtype=np.float64)
+        b = np.asarray(phi_b, dtype=np.float64)
+        tid = str(teacher)
+        for k in range(len(self._items) - 1, -1, -1):
+            ia, ib = self._items[k]
+            if tid in self._item_teachers[k]:
+                continue
+            if np.array_equal(self._shown[ia].phi, a) and np.array_equal(self._shown[ib].phi, b):
+                self.calibration_pending_ = (tid, self._shown[ia], self._shown[ib])
+                self._calibration_item = k
+                return self
+        raise ValueError(
+            f"no answered pair with these descriptors left for {tid!r} to calibrate on "
+            f"({len(self._items)} pairs answered)"
+        )
+
     def cancel_calibration(self) -> IBPSLearner:
         """Drop the pending calibration query (e.g. its teacher left); nothing is recorded."""
         self._check_started()

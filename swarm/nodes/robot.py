@@ -21,7 +21,14 @@ one loop (`RobotHost.step`). Zenoh callbacks run on their own threads: here they
    when it has one, else the live teacher this robot has the fewest open queries with (then the
    fewest sent, then a per-robot rotation); with ``batch_queries``, one robot's queries for one
    teacher in one iteration go as one `QueryBatch` (`docs/protocol.md` 5.6); robots are visited
-   when they closed a query, when a teacher's token changed, and every `SCAN_PERIOD_S`.
+   when they closed a query, when a teacher's token changed, and every `SCAN_PERIOD_S`;
+6. after an answer was counted, a learner with calibration queries (IBPS with
+   ``calibration > 0``: ``calibration_query(live teachers)``) may have one due: an already
+   answered pair, sent as an ordinary `Query` to the teacher the learner names (nothing on the
+   wire tells it apart). At most one is open, beside the learner's window of ``max_open``; it
+   counts against ``max_queries``; its answer goes to ``tell_calibration`` and is stored with
+   ``calibration = 1`` (so ``--resume`` replays it as one); past its deadline or when its
+   teacher leaves it is dropped (``cancel_calibration``), not asked again.
 
 Verdict convention. A learner's ``next_query()`` returns ``(challenger, incumbent)`` and its
 ``tell`` reads ``a`` as "the challenger is better". On the wire a query's ``a`` is the robot's
@@ -114,6 +121,9 @@ class Pair:
         a_bytes: msgpack of ``a_msg`` as stored in the archive (encoded on first use: the host
             encodes it once the query is sent, so that the answer's commit does not wait).
         b_bytes: msgpack of ``b_msg`` (encoded on first use).
+        calibration_teacher: for a calibration query (the learner's ``calibration_query``),
+            the teacher it must go to; ``a``/``b`` are then the learner's already answered pair
+            in its own order (not incumbent/challenger). None for the robot's own queries.
     """
 
     a: Candidate | None
@@ -125,6 +135,7 @@ class Pair:
     tries: int = 0
     a_bytes: bytes | None = None
     b_bytes: bytes | None = None
+    calibration_teacher: str | None = None
 
     def demo_bytes(self) -> tuple[bytes, bytes]:
         """``(a_bytes, b_bytes)``, encoding them the first time."""
@@ -170,6 +181,7 @@ class LearnerBrain:
         self.descriptor_dim = int(learner.problem_.descriptor_dim)
         self.name = learner.name
         self._agree: dict[str, list[int]] = {}
+        self._calibration: Pair | None = None
 
     def next_pair(self) -> Pair:
         challenger, incumbent = self.learner.next_query()
@@ -189,9 +201,50 @@ class LearnerBrain:
         return str(select(list(teachers), pair.b, pair.a))
 
     def tell(self, pair: Pair, verdict: str, teacher: str, weight: float = 1.0) -> None:
-        """Record a wire verdict about ``(pair.a, pair.b)`` (the pair must be pending)."""
+        """Record a wire verdict about ``(pair.a, pair.b)`` (the pair must be pending).
+
+        The answer to a calibration pair goes to the learner's ``tell_calibration`` (its
+        ``a`` is the learner's first policy: no flip).
+        """
         self._observe_agreement(pair.a_phi, pair.b_phi, verdict, teacher)
+        if pair.calibration_teacher is not None:
+            if pair is self._calibration:
+                self._calibration = None
+            self.learner.tell_calibration(verdict, teacher)
+            return
         self.learner.tell(flip_verdict(verdict), teacher=teacher, weight=weight)
+
+    def calibration_pair(self, teachers: Sequence[str]) -> Pair | None:
+        """The learner's calibration query, as a pair bound to its teacher, or None.
+
+        None when the learner has no ``calibration_query`` (APRIL, the baselines), when its
+        ``calibration`` share is 0, when one is already open (one at a time), or when the
+        learner has none due (``IBPSLearner.calibration_query``).
+        """
+        ask = getattr(self.learner, "calibration_query", None)
+        if ask is None or not getattr(self.learner, "calibration", 0.0) or self._calibration:
+            return None
+        request = ask(list(teachers))
+        if request is None:
+            return None
+        teacher, first, second = request
+        pair = Pair(
+            a=first,
+            b=second,
+            a_msg=demo_to_msg(first.demo),
+            b_msg=demo_to_msg(second.demo),
+            a_phi=first.phi,
+            b_phi=second.phi,
+            calibration_teacher=str(teacher),
+        )
+        self._calibration = pair
+        return pair
+
+    def cancel_calibration(self, pair: Pair) -> None:
+        """Drop an unanswered calibration pair (deadline passed, teacher gone, budget spent)."""
+        if pair is self._calibration:
+            self._calibration = None
+            self.learner.cancel_calibration()
 
     def _observe_agreement(self, phi_a: Any, phi_b: Any, verdict: str, teacher: str) -> None:
         if verdict not in ("a", "b"):
@@ -244,8 +297,18 @@ class LearnerBrain:
         if lrn.best_ is None:
             lrn.best_index_ = lrn.archive_.add_policy(a.theta, a.phi)
             lrn.best_ = a
-        lrn.pending_ = (b, a)
         self._observe_agreement(ev.a_phi, ev.b_phi, ev.verdict, ev.teacher)
+        if ev.calibration:
+            restore = getattr(lrn, "restore_calibration", None)
+            if restore is None:
+                raise ValueError(
+                    f"the archive holds a calibration answer ({ev.query_id!r}) but learner "
+                    f"{self.name!r} has no calibration queries"
+                )
+            restore(ev.teacher, ev.a_phi, ev.b_phi)
+            lrn.tell_calibration(ev.verdict, ev.teacher)
+            return
+        lrn.pending_ = (b, a)
         lrn.tell(flip_verdict(ev.verdict), teacher=ev.teacher, weight=ev.weight)
 
     @property
@@ -297,6 +360,12 @@ class FixedPairBrain:
     def tell(self, pair: Pair, verdict: str, teacher: str, weight: float = 1.0) -> None:
         self.told += 1
 
+    def calibration_pair(self, teachers: Sequence[str]) -> Pair | None:
+        return None
+
+    def cancel_calibration(self, pair: Pair) -> None:
+        return None
+
     def competence(self) -> dict[str, float]:
         return {}
 
@@ -335,7 +404,10 @@ class RobotNode:
         n_answers: accepted answers.
         n_gossip: gossiped constraints added.
         n_sent: queries sent (a reassigned pair counts once per query).
-        n_reassigned: queries closed unanswered (deadline passed or teacher gone).
+        n_reassigned: queries closed unanswered (deadline passed or teacher gone); a
+            calibration query closed so is dropped, not asked again.
+        n_calibrations: accepted answers to calibration queries (included in ``n_answers``).
+        calibration_due: an answer was counted since the last `send_calibration`.
         n_rejected: rejected messages and answers (the sum of ``rejections``).
         iteration: pairs asked for.
     """
@@ -378,6 +450,8 @@ class RobotNode:
         self.n_rejected = 0
         self.iteration = 0
         self.gossip_seen: set[tuple[str, str]] = set()
+        self.n_calibrations = 0
+        self.calibration_due = False
         self.status_bytes: bytes | None = None
         self.metrics_rows: list[tuple[str, int, dict[str, Any]]] = []
         self._errors: dict[str, list[int]] = {}
@@ -408,6 +482,11 @@ class RobotNode:
         return len(self.open) + len(self.waiting)
 
     @property
+    def calibration_open(self) -> bool:
+        """Whether a calibration query is open (it is asked beside the brain's window)."""
+        return any(q.pair.calibration_teacher is not None for q in self.open.values())
+
+    @property
     def done(self) -> bool:
         return self.n_answers >= self.max_queries
 
@@ -418,7 +497,10 @@ class RobotNode:
                 self.brain.replay(ev)
                 self.answers[ev.teacher] = self.answers.get(ev.teacher, 0) + 1
                 self.n_answers += 1
-                self.iteration += 1
+                if ev.calibration:
+                    self.n_calibrations += 1
+                else:
+                    self.iteration += 1
                 self._count_error(ev)
             else:
                 self.brain.add_gossip(
@@ -509,6 +591,7 @@ class RobotNode:
             a_demo,
             b_demo,
             arrived_at,
+            pair.calibration_teacher is not None,
         )
 
     def apply_answer(
@@ -523,6 +606,8 @@ class RobotNode:
         """
         self.answers[ev.teacher] = self.answers.get(ev.teacher, 0) + 1
         self.n_answers += 1
+        self.n_calibrations += ev.calibration
+        self.calibration_due = True
         if pair is not None:
             self.brain.tell(pair, ev.verdict, ev.teacher, ev.weight)
         self._count_error(ev)
@@ -623,12 +708,43 @@ class RobotNode:
     # ------------------------------------------------------------------ asking
 
     def expire(self, now: float, live: set[str]) -> list[Pair]:
-        """Close queries past their deadline or whose teacher vanished; return their pairs."""
+        """Close queries past their deadline or whose teacher vanished; return the pairs to
+        ask again (a calibration pair is dropped instead: it was meant for that teacher)."""
         gone = [q for q in self.open.values() if now > q.deadline_at or q.teacher not in live]
+        again = []
         for q in gone:
             del self.open[q.query_id]
             self.n_reassigned += 1
-        return [q.pair for q in gone]
+            if q.pair.calibration_teacher is None:
+                again.append(q.pair)
+            else:
+                self.brain.cancel_calibration(q.pair)
+        return again
+
+    def send_calibration(self, now: float, live: Sequence[str]) -> tuple[str, bytes] | None:
+        """After a counted answer, ask the brain for a calibration pair and open it.
+
+        At most one calibration query is open; it is asked beside the brain's window (one
+        beyond ``max_open``) and counts against ``max_queries`` like any answer. Its teacher is
+        the brain's choice among the live ones.
+
+        Returns:
+            ``(key, payload)`` of the query, or None (none due, none possible, budget spent).
+        """
+        if not self.calibration_due:
+            return None
+        self.calibration_due = False
+        if self.n_answers + self.outstanding >= self.max_queries or self.calibration_open:
+            return None
+        pair = self.brain.calibration_pair(live)
+        if pair is None:
+            return None
+        teacher = pair.calibration_teacher
+        if teacher not in live:  # the brain must choose among the live teachers
+            self.brain.cancel_calibration(pair)
+            return None
+        q = self._open_query(pair, teacher, now)
+        return self._query_key(teacher), encode(q)
 
     def choose_teacher(self, pair: Pair, live: Sequence[str], avoid: str | None) -> str:
         candidates = [t for t in live if t != avoid] or list(live)
@@ -730,8 +846,9 @@ class RobotNode:
     def new_pairs(self) -> list[Pair]:
         """Pairs to ask now: up to the brain's window, without exceeding ``max_queries``."""
         out = []
+        window = self.outstanding - self.calibration_open  # the calibration query is extra
         while (
-            self.outstanding + len(out) < self.brain.max_open
+            window + len(out) < self.brain.max_open
             and self.n_answers + self.outstanding + len(out) < self.max_queries
         ):
             out.append(self.brain.next_pair())
@@ -761,6 +878,7 @@ class RobotNode:
                 "sent": float(self.n_sent),
                 "reassigned": float(self.n_reassigned),
                 "gossip": float(self.n_gossip),
+                "calibrations": float(self.n_calibrations),
                 "utility_known": float(math.isfinite(est)),
             },
         )
@@ -1012,9 +1130,9 @@ class RobotHost:
             nodes = [node for node in self.robots if node.robot_id in active]
         self._active = set()
         for node in nodes:
-            expired = node.expire(now, self.live)
-            report.reassigned += len(expired)
-            node.waiting.extend(expired)
+            before = node.n_reassigned
+            node.waiting.extend(node.expire(now, self.live))
+            report.reassigned += node.n_reassigned - before
             if node.done:
                 node.waiting.clear()
                 continue
@@ -1030,15 +1148,19 @@ class RobotHost:
                     report.sent += len(pairs)
                     for pair in pairs:  # encoded now, while the queries travel, not on arrival
                         pair.demo_bytes()
-                continue
-            while node.waiting:
-                pair = node.waiting.popleft()
-                self._publish(*node.send(pair, now, live))
-                pair.demo_bytes()
-                report.sent += 1
-            for pair in node.new_pairs():
-                self._publish(*node.send(pair, self.clock(), live))
-                pair.demo_bytes()
+            else:
+                while node.waiting:
+                    pair = node.waiting.popleft()
+                    self._publish(*node.send(pair, now, live))
+                    pair.demo_bytes()
+                    report.sent += 1
+                for pair in node.new_pairs():
+                    self._publish(*node.send(pair, self.clock(), live))
+                    pair.demo_bytes()
+                    report.sent += 1
+            calibration = node.send_calibration(self.clock(), live)
+            if calibration is not None:
+                self._publish(*calibration)
                 report.sent += 1
 
     def _publish(self, key: str, payload: bytes) -> None:

@@ -12,12 +12,15 @@ Tables:
   ids (``r1-3-000007``) so that an answer to a query sent before a crash is never mistaken for an
   answer to a new query with the same number.
 - ``events(robot, seq, kind, query_id, source, teacher, verdict, weight, competence,
-  a_phi, b_phi, a_theta, b_theta, a_demo, b_demo, at)``: ``kind`` is ``answer`` or ``gossip``;
+  a_phi, b_phi, a_theta, b_theta, a_demo, b_demo, at, calibration)``: ``kind`` is ``answer`` or ``gossip``;
   ``a``/``b`` are the protocol's (``a`` = the incumbent shown first, ``b`` = the challenger);
   ``verdict`` is the protocol verdict about ``(a, b)``; ``*_phi`` and ``*_theta`` are float64
   bytes (theta NULL for gossip, which carries descriptors only); ``*_demo`` the msgpack
   ``DemonstrationMsg`` (NULL for gossip). ``source`` is the robot that learned the constraint
-  (the robot itself for an answer).
+  (the robot itself for an answer). ``calibration`` is 1 for the answer to a calibration query
+  (an already answered pair re-sent to another teacher to judge its competence; the pair is
+  then in the learner's order, not incumbent/challenger), else 0. The column was added after
+  the first archives were written: opening an archive without it adds it (default 0).
 - ``metrics(robot, query, row)``: the robot's metrics row after its ``query``-th answer, JSON.
 
 Durability: WAL with ``synchronous=NORMAL``. A committed transaction survives the process being
@@ -67,6 +70,7 @@ CREATE TABLE IF NOT EXISTS events (
     a_demo BLOB,
     b_demo BLOB,
     at REAL NOT NULL,
+    calibration INTEGER NOT NULL DEFAULT 0 CHECK (calibration IN (0, 1)),
     PRIMARY KEY (robot, seq),
     UNIQUE (robot, source, query_id)
 );
@@ -92,6 +96,7 @@ _COLUMNS = (
     "a_demo",
     "b_demo",
     "at",
+    "calibration",
 )
 
 
@@ -132,6 +137,7 @@ def _row(ev: StoredEvent, seq: int) -> tuple[Any, ...]:
         ev.a_demo,
         ev.b_demo,
         float(ev.at),
+        1 if ev.calibration else 0,
     )
 
 
@@ -163,6 +169,8 @@ class StoredEvent:
         a_demo: msgpack ``DemonstrationMsg`` of ``a``, None for gossip.
         b_demo: msgpack ``DemonstrationMsg`` of ``b``, None for gossip.
         at: Unix time of acceptance [s].
+        calibration: the answer to a calibration query (``a``/``b`` in the learner's order of
+            an already answered pair), not to a query of the robot's own search.
         seq: position in the robot's archive (set by the store; -1 before commit).
     """
 
@@ -181,6 +189,7 @@ class StoredEvent:
     a_demo: bytes | None = None
     b_demo: bytes | None = None
     at: float = 0.0
+    calibration: bool = False
     seq: int = -1
 
 
@@ -220,6 +229,7 @@ class ArchiveStore:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.executescript(_SCHEMA)
+            _add_missing_columns(self._db)
         except sqlite3.DatabaseError as err:
             self._db.close()
             raise ValueError(f"{str(self.path)!r} is not a robot archive database: {err}") from None
@@ -356,6 +366,7 @@ class ArchiveStore:
             d = dict(zip(_COLUMNS, r, strict=True))
             for name in ("a_phi", "b_phi", "a_theta", "b_theta"):
                 d[name] = _array(d[name])
+            d["calibration"] = bool(d["calibration"])
             out.append(StoredEvent(**d))
         return out
 
@@ -520,6 +531,16 @@ def metrics_json(row: dict[str, Any]) -> str:
         return json.dumps(row)
 
 
+def _add_missing_columns(db: sqlite3.Connection) -> None:
+    """Bring an archive written before the ``calibration`` column up to the current schema."""
+    columns = {row[1] for row in db.execute("PRAGMA table_info(events)")}
+    if "calibration" not in columns:
+        db.execute(
+            "ALTER TABLE events ADD COLUMN calibration INTEGER NOT NULL DEFAULT 0 "
+            "CHECK (calibration IN (0, 1))"
+        )
+
+
 def _check(ev: StoredEvent) -> None:
     if ev.kind not in ("answer", "gossip"):
         raise ValueError(f"kind must be 'answer' or 'gossip', got {ev.kind!r}")
@@ -541,6 +562,7 @@ def answer_event(
     a_demo: bytes | None,
     b_demo: bytes | None,
     at: float,
+    calibration: bool = False,
 ) -> StoredEvent:
     """The `StoredEvent` of a teacher's answer to ``robot``'s own query (weight 1, not stored).
 
@@ -564,6 +586,7 @@ def answer_event(
         a_demo=a_demo,
         b_demo=b_demo,
         at=at,
+        calibration=calibration,
         seq=-1,
     )
     return ev

@@ -168,3 +168,38 @@ def test_run_observer_records_learning_teachers_and_links(tmp_path):
     assert any(p.startswith("/world/links") for p in rows)
     # links were open while queries were out, and all closed at the end
     assert max(seen_open) >= 1 and seen_open[-1] == 0
+
+
+@pytest.mark.timeout(90)
+def test_ibps_robots_send_calibration_queries_over_zenoh_and_resume_them(tmp_path):
+    config = RunConfig(
+        scenario="arena",
+        robots=2,
+        teachers=["oracle", "novice", "random"],
+        learner="ibps",
+        learner_params={"n_particles": 300, "popsize": 4, "generations": 1, "calibration": 0.5},
+        scenario_overrides={"horizon": 30},
+        queries=6,
+        deadline_s=5.0,
+    )
+    summary = run_swarm(config, tmp_path / "run", progress=None)
+    assert summary.done and summary.answers == {"r0": 6, "r1": 6}
+    with ArchiveStore(tmp_path / "run" / "archive.sqlite") as store:
+        for robot in ("r0", "r1"):
+            events = [e for e in store.events(robot) if e.kind == "answer"]
+            assert len(events) == 6 and not events[0].calibration
+            calibrations = [e for e in events if e.calibration]
+            # calibration 0.5: due after each answer with n_cal + 1 <= 0.5 (answers + 1)
+            assert len(calibrations) >= 2
+            for cal in calibrations:  # an answered pair, asked again of another teacher
+                earlier = [
+                    e
+                    for e in events
+                    if not e.calibration
+                    and e.seq < cal.seq
+                    and (e.b_phi == cal.a_phi).all()
+                    and (e.a_phi == cal.b_phi).all()
+                ]
+                assert earlier and all(e.teacher != cal.teacher for e in earlier)
+    again = run_swarm(config, tmp_path / "run", progress=None)  # replays them
+    assert again.done and again.answers == {"r0": 6, "r1": 6}
