@@ -7,7 +7,8 @@ configuration, deterministic given a seed, and cached on disk (``$SWARM_TUTOR_CA
 comparable. A demonstration's descriptor is the fraction of (robot, step) samples nearest to each
 state; it sums to 1.
 
-Also: ``occupancy_histogram``, the spatial counterpart (fraction of time in each cell of a grid).
+Also: ``occupancy_histogram``, the spatial counterpart (fraction of time in each cell of a grid),
+and ``smooth_occupancy``, the same blurred by a Gaussian kernel over the grid.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from scipy.cluster.vq import kmeans2
 
 from scenarios.base import Scenario
 
-__all__ = ["Codebook", "cache_dir", "codebook_for", "occupancy_histogram"]
+__all__ = ["Codebook", "cache_dir", "codebook_for", "occupancy_histogram", "smooth_occupancy"]
 
 
 def cache_dir() -> Path:
@@ -164,3 +165,37 @@ def occupancy_histogram(
         xy[:, 1], xy[:, 0], bins=(bins[1], bins[0]), range=[[y0, y1], [x0, x1]]
     )
     return (h / max(h.sum(), 1.0)).ravel()
+
+
+def smooth_occupancy(h: np.ndarray, bins: tuple[int, int], sigma: float) -> np.ndarray:
+    """An occupancy histogram blurred by a Gaussian kernel of ``sigma`` cells, renormalized.
+
+    A linear utility on the blurred histogram, ``<w, G h> = <G w, h>``, has weights that vary
+    smoothly over the floor: a cell next to cells a teacher preferred gets part of their value,
+    so the model ranks a policy that goes one cell further than any shown before above one
+    that does not (a Euclidean prior: it knows nothing of walls). Mass blurred past the grid's
+    edge is dropped before renormalizing.
+
+    Args:
+        h: ``(bins[0] * bins[1],)`` histogram as `occupancy_histogram` returns it (row-major in
+            y, then x), sums to 1.
+        bins: its grid ``(x cells, y cells)``.
+        sigma: kernel standard deviation [cells], >= 0 (0: ``h`` unchanged); truncated at 3
+            sigma.
+
+    Returns:
+        ``(bins[0] * bins[1],)``, sums to 1.
+    """
+    from scipy.ndimage import gaussian_filter
+
+    nx, ny = int(bins[0]), int(bins[1])
+    a = np.asarray(h, dtype=np.float64)
+    if a.shape != (nx * ny,):
+        raise ValueError(f"h must have shape {(nx * ny,)} for bins {bins}, got {a.shape}")
+    if not (isinstance(sigma, int | float) and np.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma must be a finite number of cells >= 0, got {sigma!r}")
+    if sigma == 0:
+        return a.copy()
+    g = gaussian_filter(a.reshape(ny, nx), sigma=float(sigma), mode="constant", truncate=3.0)
+    total = g.sum()
+    return (g / total).ravel() if total > 0 else a.copy()

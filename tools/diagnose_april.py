@@ -211,6 +211,7 @@ def diagnose_run(
     params: dict | None = None,
     scenario_overrides: dict | None = None,
     occupancy_bins: tuple[int, int] = (8, 6),
+    occupancy_smooth: float = 0.0,
 ) -> dict:
     """One instrumented run (stops at the goal). Returns the queries to goal, the final hidden
     utility, the challengers' wins, and the medians of the per-generation measurements.
@@ -231,11 +232,13 @@ def diagnose_run(
         stop_at_goal=True,
         descriptor=descriptor,
         occupancy_bins=tuple(occupancy_bins),
+        occupancy_smooth=occupancy_smooth,
     )
     return {
         "scenario": r.scenario,
         "arm": arm,
         "descriptor": descriptor,
+        "occupancy_smooth": occupancy_smooth,
         "params": params or {},
         "scenario_overrides": scenario_overrides or {},
         "teacher": teacher,
@@ -284,6 +287,9 @@ def main(argv: list[str] | None = None) -> int:
         "--scenario-overrides", type=json.loads, default={}, help="e.g. '{\"horizon\": 600}'"
     )
     r.add_argument("--occupancy-bins", nargs=2, type=int, default=[8, 6])
+    r.add_argument(
+        "--occupancy-smooth", type=float, default=0.0, help="blur of the occupancy grid [cells]"
+    )
     a = p.parse_args(argv)
     if a.cmd == "ceiling":
         rows = []
@@ -319,6 +325,7 @@ def main(argv: list[str] | None = None) -> int:
                 a.params,
                 a.scenario_overrides,
                 tuple(a.occupancy_bins),
+                a.occupancy_smooth,
             )
             print(json.dumps(row), flush=True)
             rows.append(row)

@@ -139,6 +139,7 @@ def learn(
     progress: Callable[[int, LearnResult], None] | None = None,
     descriptor: str = "sensorimotor",
     occupancy_bins: tuple[int, int] = (8, 6),
+    occupancy_smooth: float = 0.0,
 ) -> LearnResult:
     """Run ``queries`` query/answer rounds of a learner against a simulated teacher.
 
@@ -154,6 +155,7 @@ def learn(
         progress: called after each answer with (query count, partial result).
         descriptor: the behavioral descriptor (``PolicySearchProblem.descriptor``).
         occupancy_bins: grid of the occupancy histogram (``PolicySearchProblem.occupancy_bins``).
+        occupancy_smooth: its blur [cells] (``PolicySearchProblem.occupancy_smooth``).
     """
     if not isinstance(queries, int) or queries < 1:
         raise ValueError(f"queries must be an integer >= 1, got {queries!r}")
@@ -163,7 +165,12 @@ def learn(
         teacher, sc, seed=int(np.random.SeedSequence([seed, 2]).generate_state(1)[0])
     )
     problem = PolicySearchProblem(
-        sc, seed=seed, codebook=codebook, descriptor=descriptor, occupancy_bins=occupancy_bins
+        sc,
+        seed=seed,
+        codebook=codebook,
+        descriptor=descriptor,
+        occupancy_bins=occupancy_bins,
+        occupancy_smooth=occupancy_smooth,
     )
     lrn.start(problem, np.random.default_rng([seed, 1]))
     res = LearnResult(sc.name, lrn.name, teacher, seed, queries)

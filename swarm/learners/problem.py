@@ -17,7 +17,7 @@ import scenarios
 from protocol.demonstration import Demonstration
 from scenarios.base import Scenario
 from swarm.controllers import Controller
-from swarm.descriptors import Codebook, codebook_for, occupancy_histogram
+from swarm.descriptors import Codebook, codebook_for, occupancy_histogram, smooth_occupancy
 from swarm.env import observation_size
 from swarm.rollout import Rollouts
 
@@ -69,6 +69,9 @@ class PolicySearchProblem:
     histograms concatenated, each weighted 1/2, so the whole still sums to 1)"""
     occupancy_bins: tuple[int, int] = (8, 6)
     """grid of the occupancy histogram (x cells, y cells)"""
+    occupancy_smooth: float = 0.0
+    """std [cells] of the Gaussian kernel the occupancy histogram is blurred with
+    (`swarm.descriptors.smooth_occupancy`; 0: none)"""
     rollout_seconds: float = field(default=0.0, init=False)
     rollouts: int = field(default=0, init=False)
 
@@ -79,6 +82,9 @@ class PolicySearchProblem:
             self.codebook = codebook_for(self.scenario)
         if self.descriptor not in DESCRIPTORS:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
+        sm = self.occupancy_smooth
+        if isinstance(sm, bool) or not isinstance(sm, int | float) or not 0 <= sm < np.inf:
+            raise ValueError(f"occupancy_smooth must be a finite number >= 0, got {sm!r}")
         self._runner = Rollouts(self.scenario, self.controller, self.codebook, record_logs=False)
 
     @property
@@ -99,6 +105,8 @@ class PolicySearchProblem:
         if self.descriptor == "sensorimotor":
             return demo
         occ = occupancy_histogram(demo.tracks, self.scenario.bounds(), self.occupancy_bins)
+        if self.occupancy_smooth:
+            occ = smooth_occupancy(occ, self.occupancy_bins, self.occupancy_smooth)
         phi = (
             occ
             if self.descriptor == "occupancy"

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 import scenarios
-from swarm.descriptors import Codebook, cache_dir, codebook_for, occupancy_histogram
+from swarm.descriptors import (
+    Codebook,
+    cache_dir,
+    codebook_for,
+    occupancy_histogram,
+    smooth_occupancy,
+)
 from swarm.env import SwarmEnv
 from swarm.scripted import Spinner, WallFollower
 
@@ -88,3 +94,38 @@ def test_occupancy_histogram_by_hand():
     h = occupancy_histogram(tracks, (0, 0, 1, 1), bins=(2, 2))
     # row-major in y then x: (y0,x0), (y0,x1), (y1,x0), (y1,x1)
     np.testing.assert_allclose(h, [0.5, 0.25, 0.25, 0.0])
+
+
+def test_smooth_occupancy_by_hand():
+    # one row of 3 cells, all mass in the middle: a sigma = 1 kernel keeps w0 = 1 there and
+    # gives w1 = exp(-1/2) to each neighbour; what falls off the grid is dropped, then renormalized
+    h = smooth_occupancy(np.array([0.0, 1.0, 0.0]), (3, 1), 1.0)
+    w1 = np.exp(-0.5)
+    np.testing.assert_allclose(h, np.array([w1, 1.0, w1]) / (1.0 + 2.0 * w1), rtol=1e-12)
+    # the second axis: a 1 x 3 column behaves the same
+    v = smooth_occupancy(np.array([0.0, 1.0, 0.0]), (1, 3), 1.0)
+    np.testing.assert_allclose(v, h, rtol=1e-12)
+
+
+def test_smooth_occupancy_keeps_mass_and_sigma_zero_is_identity():
+    rng = np.random.default_rng(0)
+    h = rng.random(48)
+    h /= h.sum()
+    np.testing.assert_array_equal(smooth_occupancy(h, (8, 6), 0.0), h)
+    s = smooth_occupancy(h, (8, 6), 1.5)
+    assert s.shape == (48,) and s.sum() == pytest.approx(1.0) and (s > 0).all()
+    # blurring spreads: the largest cell loses mass, the emptiest gains
+    assert s.max() < h.max() and s.min() > h.min()
+
+
+@pytest.mark.parametrize(
+    "h, bins, sigma, match",
+    [
+        (np.ones(5) / 5, (2, 3), 1.0, r"h must have shape \(6,\) for bins \(2, 3\), got \(5,\)"),
+        (np.ones(6) / 6, (2, 3), -1.0, "sigma must be a finite number of cells >= 0, got -1.0"),
+        (np.ones(6) / 6, (2, 3), float("nan"), "sigma must be a finite number of cells >= 0"),
+    ],
+)
+def test_smooth_occupancy_refuses_bad_input(h, bins, sigma, match):
+    with pytest.raises(ValueError, match=match):
+        smooth_occupancy(h, bins, sigma)

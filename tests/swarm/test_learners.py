@@ -210,6 +210,22 @@ def test_problem_descriptors_occupancy_and_both():
         PolicySearchProblem(sc, seed=0, descriptor="xy", codebook=base.codebook)
 
 
+def test_problem_occupancy_smooth_blurs_the_occupancy_histogram():
+    from swarm.descriptors import smooth_occupancy
+
+    sc = scenarios.get("maze", horizon=40)
+    occ = PolicySearchProblem(sc, seed=0, descriptor="occupancy")
+    smooth = PolicySearchProblem(
+        sc, seed=0, descriptor="occupancy", codebook=occ.codebook, occupancy_smooth=1.0
+    )
+    theta = occ.random_thetas(np.random.default_rng(0), 1)
+    (c,), (cs,) = occ.evaluate(theta), smooth.evaluate(theta)
+    np.testing.assert_allclose(cs.phi, smooth_occupancy(c.phi, (8, 6), 1.0))
+    assert not np.allclose(cs.phi, c.phi) and smooth.descriptor_dim == 48
+    with pytest.raises(ValueError, match="occupancy_smooth must be a finite number >= 0, got -1"):
+        PolicySearchProblem(sc, seed=0, codebook=occ.codebook, occupancy_smooth=-1)
+
+
 def test_ibps_through_the_harness_reports_competence(tmp_path):
     sc = scenarios.get("maze", horizon=60)
     params = {"n_particles": 500, "popsize": 4, "generations": 1}
