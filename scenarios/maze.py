@@ -3,6 +3,12 @@
 Arena 1.0 m x 0.75 m split into three corridors by two walls, an S-shaped path of about 2.6 m from
 the start area (bottom-left) to the exit region (top-right). Sensors: 8 IR rays.
 
+Longer mazes: ``corridors`` (default 3) equal horizontal corridors of ``height / corridors`` each,
+separated by ``corridors - 1`` walls whose openings alternate sides (right end, then left end, ...),
+so the path zig-zags up from the bottom-left start; the exit is at the far end of the top corridor
+(top-right for an odd number of corridors, top-left for an even one). Keep the corridors 0.25 m
+wide by scaling the height with them, e.g. ``corridors=5, height=1.25``: a path of about 4.6 m.
+
 Hidden utility ``exit``: ``1 + (1 - t_exit / horizon)`` if the robot's centre entered the exit region
 at step ``t_exit`` (so in (1, 2], sooner is better); otherwise the progress ``1 - g_min / g_start`` in
 [0, 1), where ``g`` is the geodesic (shortest free path) distance to the exit and ``g_min`` its
@@ -37,14 +43,24 @@ class Maze(Scenario):
     width: float = 1.0
     """Arena width [m]."""
     height: float = 0.75
-    """Arena height [m]; the two inner walls split it in three equal corridors."""
+    """Arena height [m]; the inner walls split it in ``corridors`` equal corridors."""
     gap: float = 0.25
     """Width of the opening at the end of each inner wall [m]."""
+    corridors: int = 3
+    """Number of horizontal corridors (>= 1), each ``height / corridors`` high; the openings of
+    the ``corridors - 1`` inner walls alternate between the right and the left end."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (self.width > 4 * ROBOT_RADIUS and self.height > 6 * ROBOT_RADIUS):
-            raise ValueError(f"maze of {self.width} x {self.height} m is too small for a robot")
+        n = self.corridors
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"corridors must be an integer >= 1, got {self.corridors!r}")
+        if not (self.width > 4 * ROBOT_RADIUS and self.height > 2 * self.corridors * ROBOT_RADIUS):
+            raise ValueError(
+                f"maze of {self.width} x {self.height} m with {self.corridors} corridors is too "
+                f"small for a robot: width must be > {4 * ROBOT_RADIUS:.3g} m and height > "
+                f"{2 * self.corridors * ROBOT_RADIUS:.3g} m"
+            )
         if not (2.5 * ROBOT_RADIUS < self.gap < self.width / 2):
             raise ValueError(
                 f"gap must be in ({2.5 * ROBOT_RADIUS}, {self.width / 2}), got {self.gap}"
@@ -54,15 +70,24 @@ class Maze(Scenario):
         return (0.0, 0.0, self.width, self.height)
 
     def walls(self) -> np.ndarray:
-        w, h, g = self.width, self.height, self.gap
-        inner = np.array([[0.0, h / 3, w - g, h / 3], [g, 2 * h / 3, w, 2 * h / 3]])
+        w, h, g, n = self.width, self.height, self.gap, self.corridors
+        # wall k (1-based) at y = k h / n: odd k opens at the right end, even k at the left end
+        inner = np.array(
+            [
+                [0.0, k * h / n, w - g, k * h / n] if k % 2 else [g, k * h / n, w, k * h / n]
+                for k in range(1, n)
+            ]
+        ).reshape(-1, 4)
         return np.vstack([box_walls(self.bounds()), inner])
 
     def start_region(self) -> tuple[float, float, float, float]:
-        return (0.0, 0.0, self.gap, self.height / 3)
+        return (0.0, 0.0, self.gap, self.height / self.corridors)
 
     def exit_region(self) -> tuple[float, float, float, float]:
-        return (self.width - 0.6 * self.gap, 2 * self.height / 3, self.width, self.height)
+        w, h, g, n = self.width, self.height, self.gap, self.corridors
+        y0 = (n - 1) * h / n
+        # the top corridor is run left to right when n is odd, right to left when n is even
+        return (w - 0.6 * g, y0, w, h) if n % 2 else (0.0, y0, 0.6 * g, h)
 
     @cached_property
     def geodesic(self) -> GeodesicField:

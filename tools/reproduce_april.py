@@ -33,7 +33,9 @@ class Args:
     teachers: tuple[str, ...] = ("oracle", "delta=0.1")
     """teacher specs: an oracle, and a delta teacher (about 20 % measured errors on APRIL's queries)"""
     seeds: int = 10
-    """seeds 0 .. seeds-1 for every (scenario, teacher, learner)"""
+    """number of seeds: first_seed .. first_seed + seeds - 1 for every (scenario, teacher, learner)"""
+    first_seed: int = 0
+    """first seed (0: the reproduction's seeds; tuning runs use seeds disjoint from 0-9)"""
     queries: int = 40
     """query budget of APRIL and PPL"""
     baseline_queries: int = 200
@@ -55,6 +57,10 @@ class Args:
     """scenario fields for every scenario, e.g. ``{"horizon": 600}`` (recorded with each run)"""
     learner_params: dict = dataclasses.field(default_factory=dict)
     """hyperparameters per learner name, e.g. ``{"april": {"C": 100.0}}``"""
+    occupancy_bins: tuple[int, int] | None = None
+    """grid (x cells, y cells) of the occupancy descriptor (None: the harness default, 8 x 6)"""
+    occupancy_smooth: float = 0.0
+    """blur of the occupancy histogram [cells] (``PolicySearchProblem.occupancy_smooth``)"""
 
 
 def _one(job: tuple) -> dict:
@@ -62,9 +68,12 @@ def _one(job: tuple) -> dict:
     import scenarios
     from swarm.learners.harness import learn
 
-    name, learner, teacher, seed, budget, stop, descriptor, d, overrides, params = job
+    name, learner, teacher, seed, budget, stop, descriptor, d, overrides, params, bins, smooth = job
     kw = dict(overrides) if d is None else {**overrides, "codebook_size": d}
     scenario = scenarios.get(name, **kw)
+    extra: dict = {} if bins is None else {"occupancy_bins": tuple(bins)}
+    if smooth:
+        extra["occupancy_smooth"] = float(smooth)
     t0 = time.perf_counter()
     r = learn(
         scenario,
@@ -75,10 +84,15 @@ def _one(job: tuple) -> dict:
         stop_at_goal=stop,
         descriptor=descriptor,
         learner_params=params,
+        **extra,
     )
     d = r.to_dict()
     d["scenario_overrides"] = dict(overrides)
     d["learner_params"] = dict(params)
+    if bins is not None:
+        d["occupancy_bins"] = list(bins)
+    if smooth:
+        d["occupancy_smooth"] = float(smooth)
     d["wall_seconds"] = time.perf_counter() - t0
     return d
 
@@ -193,11 +207,13 @@ def main(args: Args) -> list[dict]:
             args.codebook_size,
             args.scenario_overrides,
             args.learner_params.get(le, {}),
+            args.occupancy_bins,
+            args.occupancy_smooth,
         )
         for sc in args.scenarios
         for te in args.teachers
         for le in args.learners
-        for seed in range(args.seeds)
+        for seed in range(args.first_seed, args.first_seed + args.seeds)
     ]
     # expensive jobs first, so the pool's tail is short
     jobs.sort(key=lambda j: j[1] not in ("april", "ppl"))
@@ -243,7 +259,8 @@ if __name__ == "__main__":
     p.add_argument("--scenarios", nargs="+", default=list(d.scenarios))
     p.add_argument("--learners", nargs="+", default=list(d.learners))
     p.add_argument("--teachers", nargs="+", default=list(d.teachers))
-    p.add_argument("--seeds", type=int, default=d.seeds)
+    p.add_argument("--seeds", type=int, default=d.seeds, help="number of seeds")
+    p.add_argument("--first-seed", type=int, default=d.first_seed, help="first seed (default 0)")
     p.add_argument("--queries", type=int, default=d.queries)
     p.add_argument("--baseline-queries", type=int, default=d.baseline_queries)
     p.add_argument("--jobs", type=int, default=d.jobs)
@@ -263,6 +280,20 @@ if __name__ == "__main__":
         default={},
         help='per learner, e.g. \'{"april": {"C": 100}, "ppl": {"C": 100}}\'',
     )
+    p.add_argument(
+        "--occupancy-bins",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("NX", "NY"),
+        help="grid of the occupancy descriptor (default: the harness's 8 x 6)",
+    )
+    p.add_argument(
+        "--occupancy-smooth",
+        type=float,
+        default=0.0,
+        help="Gaussian blur of the occupancy histogram [cells] (default 0: none)",
+    )
     a = p.parse_args()
     main(
         Args(
@@ -270,6 +301,7 @@ if __name__ == "__main__":
             learners=tuple(a.learners),
             teachers=tuple(a.teachers),
             seeds=a.seeds,
+            first_seed=a.first_seed,
             queries=a.queries,
             baseline_queries=a.baseline_queries,
             jobs=a.jobs,
@@ -280,5 +312,7 @@ if __name__ == "__main__":
             codebook_size=a.codebook_size,
             scenario_overrides=a.scenario_overrides,
             learner_params=a.learner_params,
+            occupancy_bins=None if a.occupancy_bins is None else tuple(a.occupancy_bins),
+            occupancy_smooth=a.occupancy_smooth,
         )
     )

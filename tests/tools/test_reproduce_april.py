@@ -75,3 +75,22 @@ def test_overrides_and_learner_params_reach_the_runs(tmp_path):
     )
     with pytest.raises(ValueError, match="horizon"):
         ra.main(bad)
+
+
+def test_first_seed_and_the_occupancy_options_reach_the_runs(tmp_path):
+    args = _args(
+        tmp_path,
+        learners=("april",),
+        seeds=2,
+        first_seed=12,
+        queries=1,
+        descriptor="occupancy",
+        occupancy_bins=(4, 3),
+        occupancy_smooth=1.0,
+        scenario_overrides={"horizon": 30},
+        learner_params={"april": {"popsize": 4, "generations": 1}},
+    )
+    ra.main(args)
+    runs = [json.loads(x) for x in (tmp_path / "runs.jsonl").read_text().splitlines()]
+    assert sorted(r["seed"] for r in runs) == [12, 13]
+    assert all(r["occupancy_bins"] == [4, 3] and r["occupancy_smooth"] == 1.0 for r in runs)
