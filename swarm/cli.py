@@ -27,7 +27,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from swarm.cli_args import add_rerun, positive_int  # noqa: E402
+from swarm.cli_args import add_rerun, key_values, positive_int  # noqa: E402
 
 __all__ = ["main", "build_parser"]
 
@@ -103,6 +103,18 @@ def _add_learn(sub) -> None:
         help="behavioral descriptor: the seed's sensori-motor histogram, a spatial occupancy "
         "histogram, or both concatenated",
     )
+    p.add_argument(
+        "--occupancy-smooth",
+        type=float,
+        default=0.0,
+        help="blur the occupancy histogram with a Gaussian kernel of this many grid cells",
+    )
+    p.add_argument(
+        "--learner-params", type=key_values, default={}, help="k=v,... hyperparameters, e.g. C=100"
+    )
+    p.add_argument(
+        "--set", type=key_values, default={}, help="scenario overrides, e.g. horizon=600"
+    )
     p.add_argument("--json", action="store_true", help="last line of output: one JSON object")
     p.add_argument(
         "--out", type=Path, default=None, help="write metrics.csv and learning_curve.png here"
@@ -114,10 +126,11 @@ def _add_learn(sub) -> None:
 def _cmd_learn(args: argparse.Namespace) -> int:
     from swarm.learners.harness import learn, make_learner
 
-    learner = make_learner(args.learner)  # validates the name before any work
+    learner = make_learner(args.learner, **args.learner_params)  # validates before any work
     show = not args.json and sys.stderr.isatty()
+    scenario = __import__("scenarios").get(args.scenario, **args.set)
 
-    viz, _ = _open_viz(args, args.out, __import__("scenarios").get(args.scenario))
+    viz, _ = _open_viz(args, args.out, scenario)
 
     def progress(q: int, res) -> None:
         if viz is not None:
@@ -134,7 +147,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             )
 
     res = learn(
-        args.scenario,
+        scenario,
         learner,
         args.teacher,
         args.queries,
@@ -142,6 +155,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         stop_at_goal=args.stop_at_goal,
         progress=progress,
         descriptor=args.descriptor,
+        occupancy_smooth=args.occupancy_smooth,
     )
     if show:
         print(file=sys.stderr)

@@ -3,8 +3,29 @@
 from __future__ import annotations
 
 import argparse
+import json
+from typing import Any
 
-__all__ = ["add_rerun", "positive_float", "positive_int"]
+__all__ = ["add_rerun", "id_list", "key_values", "positive_float", "positive_int"]
+
+
+def id_list(text: str) -> list[str]:
+    """``a,b,c`` -> ``["a", "b", "c"]`` (blank items dropped)."""
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def key_values(text: str) -> dict[str, Any]:
+    """``key=value,key=value`` with values read as JSON when they parse (numbers, booleans)."""
+    out: dict[str, Any] = {}
+    for item in id_list(text):
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise argparse.ArgumentTypeError(f"expected key=value items, got {item!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
 
 
 def positive_int(text: str) -> int:

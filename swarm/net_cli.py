@@ -30,26 +30,10 @@ from pathlib import Path
 from typing import Any
 
 from swarm.cli_args import add_rerun, positive_float, positive_int
+from swarm.cli_args import id_list as _ids
+from swarm.cli_args import key_values as _params
 
 __all__ = ["register"]
-
-
-def _ids(text: str) -> list[str]:
-    return [t.strip() for t in text.split(",") if t.strip()]
-
-
-def _params(text: str) -> dict[str, Any]:
-    """``key=value,key=value`` with values read as JSON when they parse (numbers, booleans)."""
-    out: dict[str, Any] = {}
-    for item in _ids(text):
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise argparse.ArgumentTypeError(f"expected key=value items, got {item!r}")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
 
 
 def _add_credentials(p: argparse.ArgumentParser) -> None:

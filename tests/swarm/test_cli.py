@@ -58,12 +58,31 @@ def test_demo_bad_robot_count():
 def test_demo_and_learn_write_recordings_and_plots(tmp_path, capsys):
     from rerun.chunk import RrdReader
 
-    assert main(["demo", "arena", "--steps", "20", "--out", str(tmp_path / "d"), "--rerun-every", "2"]) == 0
+    assert (
+        main(["demo", "arena", "--steps", "20", "--out", str(tmp_path / "d"), "--rerun-every", "2"])
+        == 0
+    )
     (run,) = (tmp_path / "d").iterdir()
     paths = {c.entity_path for c in RrdReader(run / "recording.rrd").stream().to_chunks()}
     assert any(p.startswith("/world") for p in paths)
     out = tmp_path / "l"
-    assert main(["learn", "maze", "--learner", "random", "--teacher", "delta=0.1", "--queries", "3", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "learn",
+                "maze",
+                "--learner",
+                "random",
+                "--teacher",
+                "delta=0.1",
+                "--queries",
+                "3",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert (out / "recording.rrd").stat().st_size > 0
     assert main(["plot", str(out), "--out", str(tmp_path / "plots")]) == 0
     assert (tmp_path / "plots" / "learning_curve.png").exists()
@@ -71,3 +90,49 @@ def test_demo_and_learn_write_recordings_and_plots(tmp_path, capsys):
     assert main(["view", str(tmp_path / "nowhere")]) == 2
     assert "no recording at" in capsys.readouterr().err
     assert main(["demo", "maze", "--steps", "2", "--rerun", "bogus"]) == 2
+
+
+def test_learn_takes_learner_params_scenario_overrides_and_the_occupancy_blur(capsys):
+    import scenarios
+    from swarm.learners.harness import learn
+
+    argv = ["learn", "maze", "--learner", "april", "--queries", "2", "--descriptor", "occupancy"]
+    argv += ["--occupancy-smooth", "2", "--learner-params", "C=100,popsize=4,generations=1"]
+    assert main([*argv, "--set", "horizon=40", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    # the same run through the harness, the options given directly
+    ref = learn(
+        scenarios.get("maze", horizon=40),
+        "april",
+        "oracle",
+        2,
+        0,
+        learner_params={"C": 100, "popsize": 4, "generations": 1},
+        descriptor="occupancy",
+        occupancy_smooth=2.0,
+    )
+    assert out["true_utility"] == ref.true_utility
+    plain = learn(
+        scenarios.get("maze", horizon=40),
+        "april",
+        "oracle",
+        2,
+        0,
+        learner_params={"C": 100, "popsize": 4, "generations": 1},
+        descriptor="occupancy",
+    )
+    # the blur changed the model (the first estimate is undefined: no model yet)
+    assert out["estimated_utility"][1] == pytest.approx(ref.estimated_utility[1])
+    assert out["estimated_utility"][1] != pytest.approx(plain.estimated_utility[1])
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--learner-params", "bogus=1"], "bad hyperparameters for learner 'april'"),
+        (["--set", "horizon=-1"], "horizon must be an integer >= 1, got -1"),
+    ],
+)
+def test_learn_refuses_bad_params_and_overrides(capsys, extra, message):
+    assert main(["learn", "maze", "--queries", "1", *extra]) == 2
+    assert message in capsys.readouterr().err
