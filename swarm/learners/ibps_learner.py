@@ -44,8 +44,12 @@ from its posterior, and the pair's expected information about ``w`` under that h
 sampled information is asked. Unseen or uncertain teachers are thus explored, a teacher judged
 random is asked only while it could still be competent, and among competent teachers the one most
 informative *for this pair* is chosen. ``teacher_selection="greedy"`` uses the posterior-mean
-model instead (no exploration). With ``min_answers = k`` every teacher is first asked ``k`` times
-(forced exploration).
+model instead (each teacher's delta posterior and random mass mixed: the expected information of
+its answer with its competence integrated out; no exploration). With ``min_answers = k`` every
+teacher is first asked ``k`` times (forced exploration). With ``exclude_random = p``, after that
+a teacher whose ``p_random >= p`` is no longer a candidate (Thompson sampling alone keeps asking a
+teacher judged random whenever its draw lands on a delta); calibration queries may still go to
+it, so a teacher misjudged random can be judged again by its agreement with the others.
 
 Calibration (``calibration > 0``, :meth:`IBPSLearner.calibration_query` /
 :meth:`IBPSLearner.tell_calibration`): a share of the answers is spent on sending an already
@@ -54,8 +58,8 @@ teacher's error model. With ``leave_one_out=True`` the competence re-scoring jud
 by the belief without it, so on such a pair each teacher is judged by its agreement with the
 others. ``incumbent="gated"`` moves the current best only when the posterior (not the last
 verdict) says the other policy of the answered pair is better. The harness
-(:func:`swarm.learners.multi_teacher.learn_multi`) drives calibration; the robot node does not
-(yet).
+(:func:`swarm.learners.multi_teacher.learn_multi`) and the robot node
+(:mod:`swarm.nodes.robot`) drive calibration.
 """
 
 from __future__ import annotations
@@ -139,6 +143,10 @@ class IBPSLearner(PreferenceLearner):
         calibration: fraction of all answers spent on calibration queries
             (:meth:`calibration_query`: an already answered pair sent to another teacher); 0
             disables them.
+        exclude_random: None (off) or a threshold in ``(0, 1]``: once every candidate has
+            ``min_answers`` answers, :meth:`select_teacher` does not ask a teacher whose
+            ``p_random`` is at least this (unless every candidate is; then the least likely
+            random). Calibration queries are not restricted.
 
     Attributes (after ``start``):
         posterior_: the :class:`IBPS` particle posterior.
@@ -173,6 +181,7 @@ class IBPSLearner(PreferenceLearner):
         incumbent: str = "verdict",
         min_answers: int = 0,
         calibration: float = 0.0,
+        exclude_random: float | None = None,
     ) -> None:
         self.n_particles = n_particles
         self.M = M
@@ -190,6 +199,7 @@ class IBPSLearner(PreferenceLearner):
         self.incumbent = incumbent
         self.min_answers = min_answers
         self.calibration = calibration
+        self.exclude_random = exclude_random
 
     # ---------------------------------------------------------------- state
 
@@ -219,6 +229,11 @@ class IBPSLearner(PreferenceLearner):
         c = self.calibration
         if isinstance(c, bool) or not isinstance(c, int | float) or not (0.0 <= c < 1.0):
             raise ValueError(f"calibration must be a number in [0, 1), got {c!r}")
+        x = self.exclude_random
+        if x is not None and (
+            isinstance(x, bool) or not isinstance(x, int | float) or not (0.0 < x <= 1.0)
+        ):
+            raise ValueError(f"exclude_random must be None or a number in (0, 1], got {x!r}")
         d = self.problem_.descriptor_dim
         seed = int(self.rng_.integers(0, 2**63 - 1))
         probe = IBPS(n_particles=self.n_particles, prior="sphere", random_state=seed)
@@ -303,6 +318,7 @@ class IBPSLearner(PreferenceLearner):
         Returns:
             One of ``teachers``. Without competence estimation, or while some teacher has fewer
             than ``min_answers`` answers, the least asked one (the first of equals: round robin).
+            With ``exclude_random``, never a teacher judged random after that (unless all are).
         """
         self._check_started()
         ids = list(teachers)
@@ -312,6 +328,9 @@ class IBPSLearner(PreferenceLearner):
         if self.competence_estimator_ is None or min(counts) < self.min_answers:
             return ids[int(np.argmin(counts))]
         est = self.competence_estimator_
+        if self.exclude_random is not None:
+            keep = [t for t in ids if est.p_random(t) < float(self.exclude_random)]
+            ids = keep or [min(ids, key=est.p_random)]
         ua, ub = self.posterior_._pair_utilities(challenger.phi, incumbent.phi)
         z = (ua - ub)[:, 0]
         w = self.posterior_.weights_

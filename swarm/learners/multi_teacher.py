@@ -20,8 +20,11 @@ answer, calibration answers included, counts against the budget ``queries`` and 
 It records the same fields as :func:`swarm.learners.harness.learn` (true utility of the current
 best after each answer, the learner's estimate, goal met, verdicts, queries to goal; here
 ``teacher_error_rate`` is the error rate over all answers) plus which teacher was asked, each
-teacher's counters, and after each answer the learner's competence estimates (``competence_``,
-``p_random_`` when the learner has them). Everything is seeded: same arguments, same result.
+teacher's counters, after each answer the learner's competence estimates (``competence_``,
+``p_random_`` when the learner has them), and what each answer did: whether it moved the current
+best, and the cosine between the learner's posterior mean utility weights before and after it
+(``posterior_.mean_`` when the learner has one: how far that answer turned the belief). Everything
+is seeded: same arguments, same result.
 """
 
 from __future__ import annotations
@@ -77,6 +80,9 @@ class MultiLearnResult(LearnResult):
         competence: after each answer, id -> the learner's competence estimate (empty dicts when
             the learner has none).
         p_random: after each answer, id -> the learner's probability that it answers at random.
+        best_moved: per answer, whether it changed the learner's current best.
+        mean_cos: per answer, the cosine between the posterior mean of ``w`` before and after it
+            (None when the learner has no ``posterior_`` or a mean is zero).
     """
 
     teacher_ids: list[str] = field(default_factory=list)
@@ -86,12 +92,30 @@ class MultiLearnResult(LearnResult):
     per_teacher: dict = field(default_factory=dict)
     competence: list[dict] = field(default_factory=list)
     p_random: list[dict] = field(default_factory=list)
+    best_moved: list[bool] = field(default_factory=list)
+    mean_cos: list[float | None] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         d = super().to_dict()
-        for key in ("per_teacher", "competence", "p_random"):
+        for key in ("per_teacher", "competence", "p_random", "mean_cos"):
             d[key] = _nan_to_none(asdict(self)[key])
         return d
+
+
+def _posterior_mean(lrn: PreferenceLearner) -> np.ndarray | None:
+    post = getattr(lrn, "posterior_", None)
+    if post is None or not hasattr(post, "mean_"):
+        return None
+    return np.array(post.mean_, dtype=np.float64)
+
+
+def _cosine(a: np.ndarray | None, b: np.ndarray | None) -> float | None:
+    if a is None or b is None:
+        return None
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na == 0.0 or nb == 0.0:
+        return None
+    return float(np.clip(a @ b / (na * nb), -1.0, 1.0))
 
 
 def learn_multi(
@@ -158,9 +182,13 @@ def learn_multi(
     n_errors = 0
     calibrate = getattr(lrn, "calibration_query", None) if selection == "learner" else None
 
-    def record(tid: str, verdict: str, is_calibration: bool) -> bool:
+    def record(
+        tid: str, verdict: str, is_calibration: bool, best_before: int | None, mean_before
+    ) -> bool:
         """Append one answer's records; True when the run should stop."""
         q = len(res.asked) + 1
+        res.best_moved.append(lrn.best_index_ != best_before)
+        res.mean_cos.append(_cosine(mean_before, _posterior_mean(lrn)))
         best = lrn.best_.demo
         res.asked.append(tid)
         res.calibration.append(is_calibration)
@@ -192,8 +220,9 @@ def learn_multi(
         before = sim.n_errors
         verdict = sim.judge(challenger.demo, incumbent.demo)
         n_errors += sim.n_errors - before
+        best_before, mean_before = lrn.best_index_, _posterior_mean(lrn)
         lrn.tell(verdict, teacher=tid)
-        done = record(tid, verdict, False)
+        done = record(tid, verdict, False, best_before, mean_before)
         request = calibrate(ids) if calibrate is not None and not done else None
         if request is not None:
             tid, a, b = request
@@ -203,8 +232,9 @@ def learn_multi(
             before = sim.n_errors
             verdict = sim.judge(a.demo, b.demo)
             n_errors += sim.n_errors - before
+            best_before, mean_before = lrn.best_index_, _posterior_mean(lrn)
             lrn.tell_calibration(verdict, tid)  # type: ignore[attr-defined]
-            done = record(tid, verdict, True)
+            done = record(tid, verdict, True, best_before, mean_before)
     res.seconds = time.perf_counter() - t0
     res.rollout_seconds = problem.rollout_seconds
     res.rollouts = problem.rollouts

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 
@@ -75,6 +76,7 @@ def test_init_stores_hyperparameters_only() -> None:
         ({"incumbent": "best"}, "incumbent must be one of"),
         ({"min_answers": -1}, "min_answers must be an integer >= 0, got -1"),
         ({"calibration": 1.0}, "calibration must be a number in [0, 1), got 1.0"),
+        ({"exclude_random": 0.0}, "exclude_random must be None or a number in (0, 1], got 0.0"),
     ],
 )
 def test_bad_hyperparameters_are_rejected_at_start(kw: dict, msg: str) -> None:
@@ -314,3 +316,51 @@ def test_trusted_incumbent_ignores_a_teacher_judged_random() -> None:
     a, b = trusted.next_query()
     trusted.tell("a", teacher="t")
     assert trusted.p_random_["t"] < 0.5 and trusted.best_ is a
+
+
+def test_exclude_random_stops_asking_a_teacher_judged_random() -> None:
+    rng = np.random.default_rng(14)
+    lrn = small(n_particles=600, leave_one_out=True, exclude_random=0.5, min_answers=2).start(
+        LinearProblem(), np.random.default_rng(15)
+    )
+    for _ in range(12):
+        a, b = lrn.next_query()
+        lrn.tell(oracle(a, b), teacher="expert")
+        lrn.next_query()
+        lrn.tell("a" if rng.random() < 0.5 else "b", teacher="coin")
+    assert lrn.p_random_["coin"] >= 0.5 > lrn.p_random_["expert"]
+    a, b = lrn.next_query()
+    assert {lrn.select_teacher(["coin", "expert"], a, b) for _ in range(20)} == {"expert"}
+    # every candidate judged random: the least likely random one
+    assert lrn.select_teacher(["coin"], a, b) == "coin"
+    # forced exploration comes first: an unseen teacher is asked before anything is excluded
+    assert lrn.select_teacher(["coin", "expert", "new"], a, b) == "new"
+
+
+def test_an_answer_of_a_teacher_judged_random_moves_neither_best_nor_posterior() -> None:
+    """The derailing guard: once the coin is judged random, its "a" against the oracle leaves the
+    best in place (``trusted``) and turns the posterior mean far less than an expert answer."""
+    rng = np.random.default_rng(14)
+    lrn = small(n_particles=600, leave_one_out=True, incumbent="trusted", ess_threshold=0.0)
+    lrn.start(LinearProblem(), np.random.default_rng(15))
+    for _ in range(12):
+        a, b = lrn.next_query()
+        lrn.tell(oracle(a, b), teacher="expert")
+        lrn.next_query()
+        lrn.tell("a" if rng.random() < 0.5 else "b", teacher="coin")
+    assert lrn.p_random_["coin"] > 0.99 and lrn.p_random_["expert"] < 0.01
+    shift = {}
+    for who in ("coin", "expert"):
+        twin = copy.deepcopy(lrn)  # the same pair for both teachers
+        a, b = twin.next_query()
+        assert oracle(a, b) == "b"  # the coin's "a" below is wrong
+        before, best, n = (
+            twin.posterior_.mean_.copy(),
+            twin.best_index_,
+            twin.archive_.n_constraints,
+        )
+        twin.tell("a" if who == "coin" else "b", teacher=who)
+        after = twin.posterior_.mean_
+        shift[who] = 1.0 - before @ after / (np.linalg.norm(before) * np.linalg.norm(after))
+        assert twin.best_index_ == best and twin.archive_.n_constraints == n + 1
+    assert shift["coin"] < 1e-3 * shift["expert"]

@@ -80,3 +80,14 @@ def test_calibration_answers_count_against_the_budget() -> None:
     # under round robin the harness sends no calibration queries
     rr = learn_multi("maze", learner(), POOL, 3, seed=3, selection="round-robin")
     assert rr.calibration == [False, False, False]
+
+
+def test_records_what_each_answer_did_to_the_best_and_the_posterior() -> None:
+    r = learn_multi("maze", tiny(), POOL, 5, seed=4, selection="round-robin")
+    # incumbent="verdict": an "a" moves the best to the new challenger, nothing else moves it
+    assert r.best_moved == [v == "a" for v in r.verdicts]
+    assert len(r.mean_cos) == 5 and all(-1.0 <= c <= 1.0 for c in r.mean_cos)
+    assert r.to_dict()["mean_cos"] == r.mean_cos
+    # a learner without a posterior has no cosine
+    a = learn_multi("maze", APRIL(), POOL, 2, seed=4, selection="round-robin")
+    assert a.mean_cos == [None, None] and len(a.best_moved) == 2
