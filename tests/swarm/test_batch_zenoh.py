@@ -133,13 +133,20 @@ def test_bad_answer_batches_over_zenoh_are_refused_and_change_nothing(sessions, 
             ("alice", b"\x93\x01\x02"),  # not a map
         ]
         expected = {"alice": 1 + 1 + 2 + 1 + 1, "bob": 3}
-        # one at a time: a put is dropped when the sender's queue is full (Zenoh's default
-        # congestion control), which the 4 MiB payload can cause on a loaded machine
+        # one at a time, and the 4 MiB one with blocking congestion control: a put is dropped
+        # when a queue on its way is full (Zenoh's default for puts), which that payload can
+        # cause on a loaded machine; the attacker's session is a raw Zenoh session here
+        import zenoh
+
         so_far: dict[str, int] = {}
         for (teacher, payload), n in zip(bad, (1, 1, 2, 3, 1, 1), strict=True):
             so_far[teacher] = so_far.get(teacher, 0) + n
-            mallory.publish(keys.answer(S, "r0", teacher), payload)
-            assert wait(lambda: node.rejections == so_far, lambda: host.step(0.05))
+            key = keys.answer(S, "r0", teacher)
+            if len(payload) > MAX_PAYLOAD_BYTES:
+                mallory._session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
+            else:
+                mallory.publish(key, payload)
+            assert wait(lambda: node.rejections == so_far, lambda: host.step(0.05), 20.0)
         assert node.rejections == expected
         assert node.n_answers == 0 and store.events("r0") == [] and node.open == open_before
         assert robot_bus.callback_errors == 0
