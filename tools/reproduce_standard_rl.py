@@ -32,6 +32,7 @@ import numpy as np
 
 from scenarios.mdps.cancer import Cancer
 from scenarios.mdps.mountain_car import MountainCar
+from swarm.descriptors import smooth_occupancy
 from swarm.learners.generic_april import run_april
 from swarm.learners.irl import projection_irl
 from teachers import parse_teacher_spec
@@ -63,6 +64,9 @@ class Args:
     """CMA-ES initial step size (all learners)"""
     out: str = "docs/results/standard_rl"
     """output directory for results.json and the plot"""
+    smooth: float = 0.0
+    """blur every descriptor (the 6 x 6 state histogram) with a Gaussian kernel of this many
+    cells (`swarm.descriptors.smooth_occupancy`), for every learner and IRL alike; 0: none"""
     plot: bool = True
     """write the PNG"""
 
@@ -70,11 +74,30 @@ class Args:
 PROBLEMS = {"mountain_car": MountainCar, "cancer": Cancer}
 
 
-def make_problem(name: str, seed: int) -> MountainCar | Cancer:
-    """The named problem with its start state drawn from ``seed``."""
+class Smoothed:
+    """A problem whose descriptors are blurred over their square state grid (`Args.smooth`)."""
+
+    def __init__(self, problem: MountainCar | Cancer, sigma: float) -> None:
+        side = int(round(problem.descriptor_dim**0.5))
+        if side * side != problem.descriptor_dim:
+            raise ValueError(f"descriptor_dim {problem.descriptor_dim} is not a square grid")
+        self._problem, self._bins, self._sigma = problem, (side, side), float(sigma)
+
+    def __getattr__(self, name: str):
+        return getattr(self._problem, name)
+
+    def evaluate(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        D, U = self._problem.evaluate(params)
+        return np.stack([smooth_occupancy(d, self._bins, self._sigma) for d in D]), U
+
+
+def make_problem(name: str, seed: int, smooth: float = 0.0) -> MountainCar | Cancer | Smoothed:
+    """The named problem with its start state drawn from ``seed`` (descriptors blurred by
+    ``smooth`` cells when > 0)."""
     if name not in PROBLEMS:
         raise ValueError(f"problem must be one of {sorted(PROBLEMS)}, got {name!r}")
-    return PROBLEMS[name](start_seed=seed)
+    problem = PROBLEMS[name](start_seed=seed)
+    return Smoothed(problem, smooth) if smooth > 0 else problem
 
 
 def _cma_maximize(
@@ -94,7 +117,7 @@ def _cma_maximize(
 
 def run_irl_seed(args: Args, seed: int) -> dict:
     """Expert (best of n_random) and the projection-IRL result for one seed."""
-    problem = make_problem(args.problem, seed)
+    problem = make_problem(args.problem, seed, args.smooth)
     rng = np.random.default_rng([seed, 1])
     P = rng.standard_normal((args.n_random, problem.dim))
     D, U = problem.evaluate(P)
@@ -135,7 +158,7 @@ def run_irl_seed(args: Args, seed: int) -> dict:
 
 def run_learner_seed(args: Args, seed: int, active: bool) -> list[float]:
     """Hidden utility of APRIL's (active) or PPL's best after each query, one seed."""
-    problem = make_problem(args.problem, seed)
+    problem = make_problem(args.problem, seed, args.smooth)
     teacher = parse_teacher_spec(args.teacher, problem.utility_range)
     res = run_april(
         problem,

@@ -50,3 +50,18 @@ def test_unknown_problem():
         ValueError, match=re.escape("problem must be one of ['cancer', 'mountain_car'], got 'x'")
     ):
         rs.main(rs.Args(problem="x"))
+
+
+def test_smoothed_problem_blurs_every_descriptor_and_keeps_the_utility():
+    from swarm.descriptors import smooth_occupancy
+
+    params = np.random.default_rng(0).standard_normal((2, 4))
+    raw = rs.make_problem("cancer", 0)
+    blurred = rs.make_problem("cancer", 0, smooth=1.0)
+    (d0, u0), (d1, u1) = raw.evaluate(params), blurred.evaluate(params)
+    np.testing.assert_array_equal(u0, u1)
+    for a, b in zip(d0, d1, strict=True):
+        np.testing.assert_allclose(b, smooth_occupancy(a, (6, 6), 1.0))
+    assert blurred.descriptor_dim == raw.descriptor_dim == 36
+    raw.close()
+    blurred.close()
