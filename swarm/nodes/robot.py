@@ -163,6 +163,19 @@ class OpenQuery:
     deadline_at: float
 
 
+def _pair(a: Candidate, b: Candidate, calibration_teacher: str | None = None) -> Pair:
+    """The `Pair` showing ``a`` then ``b`` (wire order)."""
+    return Pair(
+        a=a,
+        b=b,
+        a_msg=demo_to_msg(a.demo),
+        b_msg=demo_to_msg(b.demo),
+        a_phi=a.phi,
+        b_phi=b.phi,
+        calibration_teacher=calibration_teacher,
+    )
+
+
 class LearnerBrain:
     """Adapts a `PreferenceLearner` to a robot node (one pair at a time).
 
@@ -185,14 +198,7 @@ class LearnerBrain:
 
     def next_pair(self) -> Pair:
         challenger, incumbent = self.learner.next_query()
-        return Pair(
-            a=incumbent,
-            b=challenger,
-            a_msg=demo_to_msg(incumbent.demo),
-            b_msg=demo_to_msg(challenger.demo),
-            a_phi=incumbent.phi,
-            b_phi=challenger.phi,
-        )
+        return _pair(incumbent, challenger)
 
     def select_teacher(self, teachers: Sequence[str], pair: Pair) -> str | None:
         select = getattr(self.learner, "select_teacher", None)
@@ -228,15 +234,7 @@ class LearnerBrain:
         if request is None:
             return None
         teacher, first, second = request
-        pair = Pair(
-            a=first,
-            b=second,
-            a_msg=demo_to_msg(first.demo),
-            b_msg=demo_to_msg(second.demo),
-            a_phi=first.phi,
-            b_phi=second.phi,
-            calibration_teacher=str(teacher),
-        )
+        pair = _pair(first, second, calibration_teacher=str(teacher))
         self._calibration = pair
         return pair
 

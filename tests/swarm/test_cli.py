@@ -101,26 +101,11 @@ def test_learn_takes_learner_params_scenario_overrides_and_the_occupancy_blur(ca
     assert main([*argv, "--set", "horizon=40", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     # the same run through the harness, the options given directly
-    ref = learn(
-        scenarios.get("maze", horizon=40),
-        "april",
-        "oracle",
-        2,
-        0,
-        learner_params={"C": 100, "popsize": 4, "generations": 1},
-        descriptor="occupancy",
-        occupancy_smooth=2.0,
-    )
+    same = dict(learner_params={"C": 100, "popsize": 4, "generations": 1}, descriptor="occupancy")
+    maze = scenarios.get("maze", horizon=40)
+    ref = learn(maze, "april", "oracle", 2, 0, occupancy_smooth=2.0, **same)
     assert out["true_utility"] == ref.true_utility
-    plain = learn(
-        scenarios.get("maze", horizon=40),
-        "april",
-        "oracle",
-        2,
-        0,
-        learner_params={"C": 100, "popsize": 4, "generations": 1},
-        descriptor="occupancy",
-    )
+    plain = learn(maze, "april", "oracle", 2, 0, **same)
     # the blur changed the model (the first estimate is undefined: no model yet)
     assert out["estimated_utility"][1] == pytest.approx(ref.estimated_utility[1])
     assert out["estimated_utility"][1] != pytest.approx(plain.estimated_utility[1])

@@ -9,7 +9,6 @@ import time
 import numpy as np
 import pytest
 
-import scenarios
 from protocol import keys
 from protocol.bus import InMemoryBus, InMemoryHub
 from protocol.codec import decode, encode
@@ -19,32 +18,16 @@ from swarm.learners.problem import PolicySearchProblem
 from swarm.nodes.robot import LearnerBrain, RobotHost, RobotNode
 from swarm.nodes.store import ArchiveStore
 from teachers.node import TeacherPool
+from tests.swarm.test_robot_node import SC, Clock, learner_node
 
 S = "s1"
-SC = scenarios.get("arena", horizon=30)
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.t = 1000.0
-
-    def __call__(self) -> float:
-        return self.t
 
 
 def ibps_node(max_queries: int, calibration: float = 0.5, rid: str = "r1") -> RobotNode:
     learner = make_learner(
         "ibps", n_particles=300, popsize=4, generations=1, calibration=calibration
     )
-    learner.start(PolicySearchProblem(SC, seed=0), np.random.default_rng(0))
-    return RobotNode(
-        rid,
-        LearnerBrain(learner, "arena"),
-        swarm_id=S,
-        max_queries=max_queries,
-        deadline_s=10.0,
-        truth=SC,
-    )
+    return learner_node(learner, rid, max_queries)
 
 
 class Net:
@@ -79,6 +62,14 @@ class Net:
             answered_at=self.clock.t,
         )
         self.other.publish(keys.answer(S, q.robot, teacher), encode(ans))
+
+    def answer_first_then_calibration(self, verdict: str = "a") -> tuple[Query, Query]:
+        """Answer the one query sent so far; return it and the calibration query it brought."""
+        (first,) = self.queries
+        self.answer(first, verdict)
+        self.host.step(0)
+        (cal,) = self.open_calibration()
+        return first, cal
 
     def open_calibration(self) -> list[Query]:
         """The open queries whose pair is a calibration pair, as sent."""
@@ -131,10 +122,7 @@ def test_a_counted_answer_brings_a_calibration_query_to_another_teacher(net):
 
 
 def test_a_wrong_teacher_cannot_answer_a_calibration_query(net):
-    (first,) = net.queries
-    net.answer(first, "a")
-    net.host.step(0)
-    (cal,) = net.open_calibration()
+    first, cal = net.answer_first_then_calibration()
     net.answer(cal, "a", teacher=first.teacher)  # under the other teacher's key
     report = net.host.step(0)
     assert report.answers == 0 and report.rejected == 1
@@ -145,10 +133,7 @@ def test_a_wrong_teacher_cannot_answer_a_calibration_query(net):
 
 def test_a_calibration_query_whose_teacher_leaves_is_dropped_not_reassigned(net):
     node, lrn = net.node, net.node.brain.learner
-    (first,) = net.queries
-    net.answer(first, "a")
-    net.host.step(0)
-    (cal,) = net.open_calibration()
+    _, cal = net.answer_first_then_calibration()
     normal = [q for q in node.open.values() if q.pair.calibration_teacher is None]
     net.tokens.pop(cal.teacher).close()
     report = net.host.step(0)
@@ -161,10 +146,7 @@ def test_a_calibration_query_whose_teacher_leaves_is_dropped_not_reassigned(net)
 
 def test_a_calibration_query_past_its_deadline_is_dropped(net):
     node, lrn = net.node, net.node.brain.learner
-    (first,) = net.queries
-    net.answer(first, "a")
-    net.host.step(0)
-    (cal,) = net.open_calibration()
+    _, cal = net.answer_first_then_calibration()
     net.clock.t += 11.0  # past both deadlines
     net.host.step(0)
     assert lrn.calibration_pending_ is None

@@ -116,8 +116,8 @@ def fixed_node(rid="r1", max_queries=5, max_open=1) -> RobotNode:
     )
 
 
-def april_node(rid="r1", max_queries=5, index=0) -> RobotNode:
-    learner = make_learner("april", popsize=4, generations=1)
+def learner_node(learner, rid="r1", max_queries=5, index=0) -> RobotNode:
+    """A robot on the arena (horizon 30) running ``learner``, started with seed ``index``."""
     learner.start(PolicySearchProblem(SC, seed=0), np.random.default_rng(index))
     return RobotNode(
         rid,
@@ -127,6 +127,10 @@ def april_node(rid="r1", max_queries=5, index=0) -> RobotNode:
         deadline_s=10.0,
         truth=SC,
     )
+
+
+def april_node(rid="r1", max_queries=5, index=0) -> RobotNode:
+    return learner_node(make_learner("april", popsize=4, generations=1), rid, max_queries, index)
 
 
 @pytest.fixture
