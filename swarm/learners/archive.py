@@ -241,6 +241,32 @@ class Archive:
         self._cache.clear()
         return len(self._tie_pairs) - 1
 
+    def add_verdict(
+        self,
+        i: int,
+        j: int,
+        verdict: str,
+        teacher: str = "",
+        weight: float = 1.0,
+        *,
+        update_best: bool = True,
+    ) -> None:
+        """Record a teacher's verdict about the pair ``(i, j)``: ``a`` prefers ``i``, ``b``
+        prefers ``j`` (`add_constraint`, ``update_best`` as there), ``tie`` is `add_tie`,
+        ``skip`` records nothing.
+
+        Raises:
+            ValueError: an unknown verdict (or what `add_constraint` / `add_tie` refuse).
+        """
+        if verdict == "a":
+            self.add_constraint(i, j, teacher, weight, update_best=update_best)
+        elif verdict == "b":
+            self.add_constraint(j, i, teacher, weight, update_best=update_best)
+        elif verdict == "tie":
+            self.add_tie(i, j, teacher, weight)
+        elif verdict != "skip":
+            raise ValueError(f"verdict must be one of a, b, tie, skip, got {verdict!r}")
+
     def set_best(self, index: int | None) -> None:
         """Set the current best policy pi_t (None clears it)."""
         self._best = None if index is None else self._check_index(index, "best")

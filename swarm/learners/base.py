@@ -83,13 +83,9 @@ class PreferenceLearner(abc.ABC):
         self.n_queries_ += 1
         ci = self.archive_.add_policy(challenger.theta, challenger.phi)
         bi = self.best_index_
+        self.archive_.add_verdict(ci, bi, verdict, teacher=teacher, weight=weight)
         if verdict == "a":
-            self.archive_.add_constraint(ci, bi, teacher=teacher, weight=weight)
             self.best_, self.best_index_ = challenger, ci
-        elif verdict == "b":
-            self.archive_.add_constraint(bi, ci, teacher=teacher, weight=weight)
-        elif verdict == "tie":
-            self.archive_.add_tie(ci, bi, teacher=teacher, weight=weight)
         self.archive_.set_best(self.best_index_)
         self._told(verdict, challenger)
         return self

@@ -505,13 +505,7 @@ class IBPSLearner(PreferenceLearner):
         k = self._calibration_item
         ia, ib = self._items[k]
         self._item_teachers[k].add(tid)
-        if verdict == "a":
-            self.archive_.add_constraint(ia, ib, teacher=tid, update_best=False)
-        elif verdict == "b":
-            self.archive_.add_constraint(ib, ia, teacher=tid, update_best=False)
-        elif verdict == "tie":
-            self.archive_.add_tie(ia, ib, teacher=tid)
-        self.archive_.set_best(self.best_index_)
+        self.archive_.add_verdict(ia, ib, verdict, teacher=tid, update_best=False)
         self.n_calibrations_ += 1
         self._learn((ia, ib), verdict, tid)
         return self

@@ -228,7 +228,7 @@ class LearnerBrain:
         learner has none due (``IBPSLearner.calibration_query``).
         """
         ask = getattr(self.learner, "calibration_query", None)
-        if ask is None or not getattr(self.learner, "calibration", 0.0) or self._calibration:
+        if ask is None or not getattr(self.learner, "calibration", 0.0) or self.calibration_pending:
             return None
         request = ask(list(teachers))
         if request is None:
@@ -237,6 +237,11 @@ class LearnerBrain:
         pair = _pair(first, second, calibration_teacher=str(teacher))
         self._calibration = pair
         return pair
+
+    @property
+    def calibration_pending(self) -> bool:
+        """A calibration pair was handed out and is neither answered nor cancelled."""
+        return self._calibration is not None
 
     def cancel_calibration(self, pair: Pair) -> None:
         """Drop an unanswered calibration pair (deadline passed, teacher gone, budget spent)."""
@@ -276,27 +281,13 @@ class LearnerBrain:
         archive = self.learner.archive_
         ia = archive.add_policy(None, phi_a, policy_id=f"g:{tag}:a")
         ib = archive.add_policy(None, phi_b, policy_id=f"g:{tag}:b")
-        if verdict == "a":
-            archive.add_constraint(ia, ib, teacher=teacher, weight=weight, update_best=False)
-        elif verdict == "b":
-            archive.add_constraint(ib, ia, teacher=teacher, weight=weight, update_best=False)
-        else:
-            archive.add_tie(ia, ib, teacher=teacher, weight=weight)
+        archive.add_verdict(ia, ib, verdict, teacher=teacher, weight=weight, update_best=False)
 
     def replay(self, ev: StoredEvent) -> None:
         """Re-apply a stored answer (the learner's state is rebuilt from its archive)."""
         lrn = self.learner
-        a = Candidate(
-            ev.a_theta, msg_to_demo(decode(ev.a_demo, DemonstrationMsg), self.scenario_name)
-        )
-        b = Candidate(
-            ev.b_theta, msg_to_demo(decode(ev.b_demo, DemonstrationMsg), self.scenario_name)
-        )
-        if lrn.best_ is None:
-            lrn.best_index_ = lrn.archive_.add_policy(a.theta, a.phi)
-            lrn.best_ = a
         self._observe_agreement(ev.a_phi, ev.b_phi, ev.verdict, ev.teacher)
-        if ev.calibration:
+        if ev.calibration:  # a pair the learner already holds: nothing to rebuild
             restore = getattr(lrn, "restore_calibration", None)
             if restore is None:
                 raise ValueError(
@@ -306,6 +297,15 @@ class LearnerBrain:
             restore(ev.teacher, ev.a_phi, ev.b_phi)
             lrn.tell_calibration(ev.verdict, ev.teacher)
             return
+        a = Candidate(
+            ev.a_theta, msg_to_demo(decode(ev.a_demo, DemonstrationMsg), self.scenario_name)
+        )
+        b = Candidate(
+            ev.b_theta, msg_to_demo(decode(ev.b_demo, DemonstrationMsg), self.scenario_name)
+        )
+        if lrn.best_ is None:
+            lrn.best_index_ = lrn.archive_.add_policy(a.theta, a.phi)
+            lrn.best_ = a
         lrn.pending_ = (b, a)
         lrn.tell(flip_verdict(ev.verdict), teacher=ev.teacher, weight=ev.weight)
 
@@ -360,6 +360,8 @@ class FixedPairBrain:
 
     def calibration_pair(self, teachers: Sequence[str]) -> Pair | None:
         return None
+
+    calibration_pending = False
 
     def cancel_calibration(self, pair: Pair) -> None:
         return None
@@ -481,8 +483,10 @@ class RobotNode:
 
     @property
     def calibration_open(self) -> bool:
-        """Whether a calibration query is open (it is asked beside the brain's window)."""
-        return any(q.pair.calibration_teacher is not None for q in self.open.values())
+        """Whether a calibration query is open (it is asked beside the brain's window): the
+        brain's pair is opened as soon as it is handed out, and closed when answered or
+        cancelled."""
+        return self.brain.calibration_pending
 
     @property
     def done(self) -> bool:

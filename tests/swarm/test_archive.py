@@ -202,3 +202,21 @@ def test_from_arrays_validates_again() -> None:
         ValueError, match=re.escape("must have shapes (m, 2), (m,), (m,), got (2, 2), (1,), (2,)")
     ):
         Archive.from_arrays(short)
+
+
+def test_add_verdict_maps_each_verdict_to_its_record() -> None:
+    archive = Archive()
+    for phi in ([1.0, 0.0], [0.0, 1.0], [0.5, 0.5]):
+        archive.add_policy([0.0], phi)
+    archive.add_verdict(0, 1, "a", teacher="alice", weight=0.5)  # 0 preferred; first winner best
+    archive.add_verdict(0, 2, "b", teacher="bob")  # 2 preferred over the best 0: 2 is best
+    archive.add_verdict(1, 2, "b", teacher="carol", update_best=False)
+    archive.add_verdict(1, 2, "tie", teacher="dan", weight=0.25)
+    archive.add_verdict(0, 1, "skip", teacher="eve")  # nothing recorded
+    np.testing.assert_array_equal(archive.constraints, [[0, 1], [2, 0], [2, 1]])
+    np.testing.assert_array_equal(archive.weights, [0.5, 1.0, 1.0])
+    np.testing.assert_array_equal(archive.ties, [[1, 2]])
+    assert archive.best == 2
+    with pytest.raises(ValueError, match="verdict must be one of a, b, tie, skip, got 'c'"):
+        archive.add_verdict(0, 1, "c")
+    assert len(archive.constraints) == 3
