@@ -974,7 +974,8 @@ class RobotHost:
         self._last_status = -math.inf
         self._last_scan = -math.inf
         self._rescan = True
-        self._active: set[str] = set()
+        self._active: dict[str, RobotNode] = {}
+        """The robots that closed a query this step (they may ask again), in that order."""
 
     def start(self) -> RobotHost:
         """Subscribe (answers, gossip, teachers' liveliness), serve status, declare tokens."""
@@ -1055,7 +1056,7 @@ class RobotHost:
         # after the commit: count, learn, gossip
         active = self._active
         for node, ev, pair in answers:
-            active.add(node.robot_id)  # a query closed: the robot may ask again
+            active[node.robot_id] = node  # a query closed: the robot may ask again
             if stored is not None and _ident(ev) not in stored:
                 node.reject(ev.teacher, f"duplicate answer {ev.query_id!r} (already stored)")
                 continue
@@ -1128,9 +1129,8 @@ class RobotHost:
             self._rescan, self._last_scan = False, now
             nodes = self.robots
         else:
-            active = self._active
-            nodes = [node for node in self.robots if node.robot_id in active]
-        self._active = set()
+            nodes = list(self._active.values())
+        self._active = {}
         for node in nodes:
             before = node.n_reassigned
             node.waiting.extend(node.expire(now, self.live))
@@ -1169,8 +1169,10 @@ class RobotHost:
         self.bus.publish(key, payload)
 
     def _flush_metrics(self) -> list[dict]:
+        """Store the metrics rows of this step's answers (only robots that closed a query
+        counted an answer, so only they have rows)."""
         rows = []
-        for node in self.robots:
+        for node in self._active.values():
             if node.metrics_rows:
                 rows.extend(node.metrics_rows)
                 node.metrics_rows = []
