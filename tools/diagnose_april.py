@@ -38,7 +38,6 @@ import scenarios  # noqa: E402
 from swarm.learners.april import APRIL  # noqa: E402
 from swarm.learners.harness import learn  # noqa: E402
 from swarm.learners.problem import DESCRIPTORS, Candidate, PolicySearchProblem  # noqa: E402
-from swarm.learners.selftrain import self_train  # noqa: E402
 
 __all__ = ["ARMS", "InstrumentedAPRIL", "ceiling", "diagnose_run", "main", "rank_correlation"]
 
@@ -184,16 +183,7 @@ class InstrumentedAPRIL(APRIL):
             self.generation_query_.append(self.n_queries_)
             return j if self.oracle_acquisition else score
 
-        return self_train(
-            rec,  # type: ignore[arg-type]  (duck-typed: self_train only calls evaluate)
-            self.best_,
-            acquisition,
-            self.rng_,
-            sigma0=self.sigma0,
-            popsize=self.popsize,
-            generations=self.generations,
-            min_change=self.min_change,
-        )
+        return self._self_train(rec, acquisition)
 
 
 def _nanmedian(v: list[float]) -> float | None:

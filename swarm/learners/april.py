@@ -17,6 +17,8 @@ makes it the new best when it wins.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -103,10 +105,17 @@ class APRIL(PreferenceLearner):
 
     def _challenger(self) -> Candidate:
         model = self._fit_model()
+        return self._self_train(self.problem_, lambda phis: self._score(model, phis))
+
+    def _self_train(
+        self, problem: Any, acquisition: Callable[[np.ndarray], np.ndarray]
+    ) -> Candidate:
+        """CMA-ES self-training from the current best, maximizing ``acquisition`` over the
+        descriptors of ``problem``'s rollouts (anything with ``evaluate(thetas)``)."""
         return self_train(
-            self.problem_,
+            problem,
             self.best_,
-            lambda phis: self._score(model, phis),
+            acquisition,
             self.rng_,
             sigma0=self.sigma0,
             popsize=self.popsize,
