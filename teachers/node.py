@@ -273,14 +273,11 @@ class TeacherNode:
             except ProtocolError as err:
                 return self._reject("?", f"bad key: {err}")
             robot = parsed.fields.get("robot", "?")
-            try:
-                if parsed.kind != "query" or parsed.fields["teacher"] != self.teacher_id:
-                    raise ProtocolError(
-                        f"key {key!r} is not a query for teacher {self.teacher_id!r}"
-                    )
-                raise ProtocolError(f"query of swarm {parsed.fields['swarm']!r}")
-            except ProtocolError as err:
-                return self._reject(robot, str(err))
+            if parsed.kind != "query" or parsed.fields["teacher"] != self.teacher_id:
+                why = f"key {key!r} is not a query for teacher {self.teacher_id!r}"
+            else:  # a query for this teacher under its own prefix would have matched above
+                why = f"query of swarm {parsed.fields['swarm']!r}"
+            return self._reject(robot, why)
         try:
             msg = decode(payload, (Query, QueryBatch))
             what = type(msg).__name__

@@ -254,6 +254,8 @@ def main(args: Args) -> list[dict]:
 
 
 if __name__ == "__main__":
+    from swarm.learners.problem import DESCRIPTORS
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     d = Args()
     p.add_argument("--scenarios", nargs="+", default=list(d.scenarios))
@@ -268,9 +270,7 @@ if __name__ == "__main__":
     p.add_argument("--no-stop-at-goal", dest="stop_at_goal", action="store_false")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--codebook-size", type=int, default=None)
-    p.add_argument(
-        "--descriptor", default=d.descriptor, choices=["sensorimotor", "occupancy", "both"]
-    )
+    p.add_argument("--descriptor", default=d.descriptor, choices=DESCRIPTORS)
     p.add_argument(
         "--scenario-overrides", type=json.loads, default={}, help="e.g. '{\"horizon\": 600}'"
     )

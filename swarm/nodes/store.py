@@ -12,8 +12,8 @@ Tables:
   ids (``r1-3-000007``) so that an answer to a query sent before a crash is never mistaken for an
   answer to a new query with the same number.
 - ``events(robot, seq, kind, query_id, source, teacher, verdict, weight, competence,
-  a_phi, b_phi, a_theta, b_theta, a_demo, b_demo, at, calibration)``: ``kind`` is ``answer`` or ``gossip``;
-  ``a``/``b`` are the protocol's (``a`` = the incumbent shown first, ``b`` = the challenger);
+  a_phi, b_phi, a_theta, b_theta, a_demo, b_demo, at, calibration)``: ``kind`` is ``answer``
+  or ``gossip``; ``a``/``b`` are the protocol's (``a`` = the incumbent shown first, ``b`` = the challenger);
   ``verdict`` is the protocol verdict about ``(a, b)``; ``*_phi`` and ``*_theta`` are float64
   bytes (theta NULL for gossip, which carries descriptors only); ``*_demo`` the msgpack
   ``DemonstrationMsg`` (NULL for gossip). ``source`` is the robot that learned the constraint
