@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -41,7 +41,7 @@ from scenarios.base import Scenario
 from swarm.descriptors import Codebook
 from swarm.learners.base import PreferenceLearner
 from swarm.learners.harness import LearnResult, make_learner, make_teacher
-from swarm.learners.problem import PolicySearchProblem
+from swarm.learners.problem import Candidate, PolicySearchProblem
 
 __all__ = ["SELECTIONS", "MultiLearnResult", "learn_multi", "teacher_ids"]
 
@@ -179,13 +179,23 @@ def learn_multi(
         sc.name, lrn.name, ",".join(specs), seed, queries, teacher_ids=ids, selection=selection
     )
     t0 = time.perf_counter()
-    n_errors = 0
     calibrate = getattr(lrn, "calibration_query", None) if selection == "learner" else None
 
-    def record(
-        tid: str, verdict: str, is_calibration: bool, best_before: int | None, mean_before
+    def n_errors() -> int:
+        return sum(sim.n_errors for sim in sims.values())
+
+    def answer(
+        tid: str,
+        a: Candidate,
+        b: Candidate,
+        tell: Callable[[str, str], object],
+        is_calibration: bool,
     ) -> bool:
-        """Append one answer's records; True when the run should stop."""
+        """Have teacher ``tid`` judge ``(a, b)``, ``tell`` the learner (verdict, teacher), and
+        append the answer's records; True when the run should stop."""
+        verdict = sims[tid].judge(a.demo, b.demo)
+        best_before, mean_before = lrn.best_index_, _posterior_mean(lrn)
+        tell(verdict, tid)
         q = len(res.asked) + 1
         res.best_moved.append(lrn.best_index_ != best_before)
         res.mean_cos.append(_cosine(mean_before, _posterior_mean(lrn)))
@@ -197,7 +207,7 @@ def learn_multi(
         res.estimated_utility.append(lrn.estimated_utility(best.descriptor))
         met = bool(sc.goal_met(best))
         res.goal_met.append(met)
-        res._running_error.append(n_errors / q)
+        res._running_error.append(n_errors() / q)
         res.competence.append(dict(getattr(lrn, "competence_", {})))
         res.p_random.append(dict(getattr(lrn, "p_random_", {})))
         if met and res.queries_to_goal is None:
@@ -216,34 +226,22 @@ def learn_multi(
             tid = ids[(q - 1) % len(ids)]
         else:
             tid = ids[fixed_teacher]
-        sim = sims[tid]
-        before = sim.n_errors
-        verdict = sim.judge(challenger.demo, incumbent.demo)
-        n_errors += sim.n_errors - before
-        best_before, mean_before = lrn.best_index_, _posterior_mean(lrn)
-        lrn.tell(verdict, teacher=tid)
-        done = record(tid, verdict, False, best_before, mean_before)
+        done = answer(tid, challenger, incumbent, lambda v, t: lrn.tell(v, teacher=t), False)
         request = calibrate(ids) if calibrate is not None and not done else None
         if request is not None:
             tid, a, b = request
             if tid not in sims:
                 raise ValueError(f"calibration_query returned {tid!r}, not one of {ids}")
-            sim = sims[tid]
-            before = sim.n_errors
-            verdict = sim.judge(a.demo, b.demo)
-            n_errors += sim.n_errors - before
-            best_before, mean_before = lrn.best_index_, _posterior_mean(lrn)
-            lrn.tell_calibration(verdict, tid)  # type: ignore[attr-defined]
-            done = record(tid, verdict, True, best_before, mean_before)
+            done = answer(tid, a, b, lrn.tell_calibration, True)  # type: ignore[attr-defined]
     res.seconds = time.perf_counter() - t0
     res.rollout_seconds = problem.rollout_seconds
     res.rollouts = problem.rollouts
     res.model_seconds = lrn.model_seconds_
-    res.teacher_error_rate = n_errors / len(res.asked)
+    res.teacher_error_rate = n_errors() / len(res.asked)
     res.per_teacher = {tid: sim.stats() for tid, sim in sims.items()}
     res.teacher_stats = {
         "queries": len(res.asked),
-        "errors": n_errors,
+        "errors": n_errors(),
         "error_rate": res.teacher_error_rate,
     }
     return res
