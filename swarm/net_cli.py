@@ -31,7 +31,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from swarm.cli_args import add_rerun, positive_float, positive_int
+from swarm.cli_args import add_rerun, nonnegative_float, positive_float, positive_int
 from swarm.cli_args import id_list as _ids
 from swarm.cli_args import key_values as _params
 from swarm.cli_args import seed as seed_type
@@ -44,7 +44,18 @@ __all__ = ["register"]
 
 #: `swarm run` flags that parse to None when not given, so that ``--resume`` can tell which were
 #: given; a new run fills them with these defaults
-_RUN_DEFAULTS = {"robots": 4, "queries": 20, "learner": "april", "seed": 0}
+_RUN_DEFAULTS = {
+    "robots": 4,
+    "queries": 20,
+    "learner": "april",
+    "seed": 0,
+    "descriptor": "sensorimotor",
+    "occupancy_smooth": 0.0,
+}
+
+#: the behavioral descriptors (`swarm.learners.problem.DESCRIPTORS`, which a test compares;
+#: written out so that ``--help`` does not import the learners)
+_DESCRIPTORS = ("sensorimotor", "occupancy", "both")
 
 
 def _add_credentials(p: argparse.ArgumentParser) -> None:
@@ -66,6 +77,19 @@ def _add_learning(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--deadline", type=positive_float, default=30.0, help="answer deadline [s]")
     p.add_argument("--no-gossip", action="store_true", help="robots do not share constraints")
+    p.add_argument(
+        "--descriptor",
+        choices=_DESCRIPTORS,
+        default="sensorimotor",
+        help="the robots' behavioral descriptor: the seed's sensori-motor histogram, a spatial "
+        "occupancy histogram, or both concatenated",
+    )
+    p.add_argument(
+        "--occupancy-smooth",
+        type=nonnegative_float,
+        default=0.0,
+        help="blur the occupancy histogram with a Gaussian kernel of this many grid cells",
+    )
 
 
 def register(subparsers: Any) -> None:
@@ -194,6 +218,8 @@ def _run_config(args: argparse.Namespace, *, robots: int, teachers: list[str], *
         swarm_id=args.swarm_id,
         deadline_s=args.deadline,
         gossip=not args.no_gossip,
+        descriptor=args.descriptor,
+        occupancy_smooth=args.occupancy_smooth,
         **extra,
     )
 
@@ -306,7 +332,7 @@ def _refuse_existing_run(out: Path) -> None:
 def _warn_ignored_on_resume(args: argparse.Namespace, config: Any) -> None:
     """A resumed run is the run in its ``run.json``; say which flags given now it ignores."""
     ignored = [
-        f"--{flag} {getattr(args, flag)} (the run has {getattr(config, flag)})"
+        f"--{flag.replace('_', '-')} {getattr(args, flag)} (the run has {getattr(config, flag)})"
         for flag in _RUN_DEFAULTS
         if getattr(args, flag) is not None and getattr(args, flag) != getattr(config, flag)
     ]

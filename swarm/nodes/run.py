@@ -39,7 +39,7 @@ import scenarios
 from protocol.bus import Bus
 from protocol.messages import is_identifier
 from swarm.learners.harness import LEARNERS, make_learner, make_teacher
-from swarm.learners.problem import PolicySearchProblem
+from swarm.learners.problem import DESCRIPTORS, PolicySearchProblem
 from swarm.nodes.robot import LearnerBrain, RobotHost, RobotNode, StepReport
 from swarm.nodes.store import ArchiveStore
 from swarm.plots import REQUIRED_COLUMNS, write_metrics_csv
@@ -80,6 +80,10 @@ class RunConfig:
         deadline_s: how long a teacher has to answer a query [s].
         gossip: robots share constraints.
         robot_ids: explicit robot ids (overrides ``robots``).
+        descriptor: every robot's behavioral descriptor (`PolicySearchProblem.descriptor`:
+            ``sensorimotor``, the seed's, ``occupancy`` or ``both``).
+        occupancy_smooth: the blur of the occupancy histogram [grid cells]
+            (`PolicySearchProblem.occupancy_smooth`; 0: none).
     """
 
     scenario: str = "arena"
@@ -94,6 +98,8 @@ class RunConfig:
     deadline_s: float = 30.0
     gossip: bool = True
     robot_ids: list[str] | None = None
+    descriptor: str = "sensorimotor"
+    occupancy_smooth: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.robots, int) or self.robots < 1:
@@ -115,6 +121,12 @@ class RunConfig:
         if bad or len(set(ids)) != len(ids):
             raise ValueError(f"robot ids must be unique identifiers, got {ids}")
         scenarios.get(self.scenario, **self.scenario_overrides)  # validates both
+        if self.descriptor not in DESCRIPTORS:
+            raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
+        sm = self.occupancy_smooth
+        if isinstance(sm, bool) or not isinstance(sm, int | float) or not (0 <= sm < math.inf):
+            raise ValueError(f"occupancy_smooth must be a finite number >= 0, got {sm!r}")
+        self.occupancy_smooth = float(sm)
         make_learner(self.learner, **self.learner_params)  # validates its hyperparameters
         for spec in self.teachers:
             make_teacher(spec, self.scenario_obj, seed=0)  # validates the spec
@@ -197,7 +209,12 @@ def build_robots(
     nodes = []
     for rid in all_ids if ids is None else ids:
         index = all_ids.index(rid) if rid in all_ids else len(nodes)
-        problem = PolicySearchProblem(sc, seed=config.seed)
+        problem = PolicySearchProblem(
+            sc,
+            seed=config.seed,
+            descriptor=config.descriptor,
+            occupancy_smooth=config.occupancy_smooth,
+        )
         learner = make_learner(config.learner, **config.learner_params)
         learner.start(problem, np.random.default_rng([config.seed, 1, index]))
         node = RobotNode(

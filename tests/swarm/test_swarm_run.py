@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from swarm.net_cli import _summary_text
@@ -95,6 +96,65 @@ def test_config_refuses_bad_input():
         RunConfig(robots=0)
     with pytest.raises(ValueError, match="unknown scenario"):
         RunConfig(scenario="nowhere")
+    with pytest.raises(ValueError, match=r"descriptor must be one of .*'occupancy'.*got 'grid'"):
+        RunConfig(descriptor="grid")
+    for bad in (-1.0, float("nan"), float("inf"), True, "2"):
+        with pytest.raises(ValueError, match=r"occupancy_smooth must be a finite number >= 0"):
+            RunConfig(occupancy_smooth=bad)
+
+
+def test_cli_descriptor_choices_are_the_problems():
+    from swarm.learners.problem import DESCRIPTORS
+    from swarm.net_cli import _DESCRIPTORS
+
+    assert _DESCRIPTORS == DESCRIPTORS
+
+
+@pytest.mark.timeout(90)
+def test_robots_learn_on_the_configured_descriptor_and_resume_keeps_it(tmp_path, capsys):
+    """`swarm run --descriptor occupancy --occupancy-smooth 2`: every stored descriptor is the
+    blurred occupancy histogram of the demonstration's own tracks (recomputed here from the
+    archive), and a resumed run keeps the recorded descriptor whatever the flags say."""
+    from protocol.codec import decode
+    from protocol.messages import DemonstrationMsg
+    from swarm.cli import main
+    from swarm.descriptors import occupancy_histogram, smooth_occupancy
+
+    d = tmp_path / "run"
+    tiny = [
+        "--teachers",
+        "oracle",
+        "--set",
+        "horizon=30",
+        "--learner-params",
+        "popsize=4,generations=1",
+        "--deadline",
+        "5",
+        "--rerun",
+        "none",
+        "--robots",
+        "2",
+    ]
+    args = ["run", "maze", *tiny, "--descriptor", "occupancy", "--occupancy-smooth", "2"]
+    assert main([*args, "--queries", "2", "--out", str(d)]) == 0
+    config = json.loads((d / "run.json").read_text())["config"]
+    assert config["descriptor"] == "occupancy" and config["occupancy_smooth"] == 2.0
+    capsys.readouterr()
+    assert main(["run", "--resume", str(d), "--queries", "3", "--descriptor", "both"]) == 0
+    err = capsys.readouterr().err
+    assert "ignored: --queries 3 (the run has 2); --descriptor both (the run has occupancy)" in err
+    bounds = RunConfig(scenario="maze", scenario_overrides={"horizon": 30}).scenario_obj.bounds()
+    with ArchiveStore(d / "archive.sqlite") as store:
+        events = [ev for r in ("r0", "r1") for ev in store.events(r) if ev.kind == "answer"]
+    assert len(events) == 4
+    for ev in events:
+        for phi, blob in ((ev.a_phi, ev.a_demo), (ev.b_phi, ev.b_demo)):
+            msg = decode(blob, DemonstrationMsg)
+            tracks = np.asarray(msg.tracks, dtype=float)
+            want = smooth_occupancy(occupancy_histogram(tracks, bounds, (8, 6)), (8, 6), 2.0)
+            assert phi.shape == (48,)
+            np.testing.assert_allclose(phi, want, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(msg.descriptor, want, rtol=0, atol=1e-12)
 
 
 @pytest.mark.timeout(60)
