@@ -17,8 +17,13 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	@touch $(STAMP)
 
+# the default swarm: four APRIL robots, three teachers of different competence, the maze with the
+# descriptor under which APRIL gets out of it (README, docs/benchmarks.md)
+RUN_ARGS ?= maze --robots 4 --teachers expert,competent,novice --queries 12 \
+	--descriptor occupancy --occupancy-smooth 2 --set horizon=600 --learner-params C=100,sigma0=0.3
+
 run: $(STAMP)
-	$(BIN)/swarm run arena --robots 4 --teachers expert,competent,novice --queries 12
+	$(BIN)/swarm run $(RUN_ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
