@@ -377,8 +377,19 @@ def bench_gossip(
     goal_zones: int = 2,
     popsize: int = 6,
     generations: int = 2,
+    *,
+    scenario_overrides: dict[str, Any] | None = None,
+    descriptor: str = "sensorimotor",
+    occupancy_smooth: float = 0.0,
+    learner_params: dict[str, Any] | None = None,
+    arms: tuple[bool, ...] = (False, True),
 ) -> dict[str, Any]:
     """Queries per robot to reach the goal, with and without gossip (in-memory bus).
+
+    ``scenario_overrides`` replaces ``{"horizon": horizon, "goal_zones": goal_zones}`` (the
+    arena's) when given; ``learner_params`` are added to ``popsize`` and ``generations``;
+    ``descriptor`` and ``occupancy_smooth`` are the robots' (`RunConfig`); ``arms`` chooses the
+    arms (False: without gossip, True: with), e.g. one per process.
 
     A robot that never reaches the goal within ``queries`` counts as ``queries + 1`` (a censored
     value: the mean is then a lower bound; the median is exact while fewer than half are
@@ -395,7 +406,17 @@ def bench_gossip(
         "horizon": horizon,
         "goal_zones": goal_zones,
     }
-    for gossip in (False, True):
+    overrides = (
+        {"horizon": horizon, "goal_zones": goal_zones}
+        if scenario_overrides is None
+        else dict(scenario_overrides)
+    )
+    params = {"popsize": popsize, "generations": generations, **(learner_params or {})}
+    if scenario_overrides is not None:
+        del out["horizon"], out["goal_zones"]
+        out["scenario_overrides"] = overrides
+    out.update(descriptor=descriptor, occupancy_smooth=occupancy_smooth, learner_params=params)
+    for gossip in arms:
         reached, censored = [], 0
         for seed in seeds:
             config = RunConfig(
@@ -405,9 +426,11 @@ def bench_gossip(
                 queries=queries,
                 seed=seed,
                 gossip=gossip,
-                learner_params={"popsize": popsize, "generations": generations},
-                scenario_overrides={"horizon": horizon, "goal_zones": goal_zones},
+                learner_params=params,
+                scenario_overrides=overrides,
                 swarm_id="g",
+                descriptor=descriptor,
+                occupancy_smooth=occupancy_smooth,
             )
             with tempfile.TemporaryDirectory() as tmp:
                 store = ArchiveStore(Path(tmp) / "archive.sqlite")

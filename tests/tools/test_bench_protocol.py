@@ -48,6 +48,27 @@ def test_gossip_reports_both_arms():
         assert res[arm]["robots_never_reaching_goal"] == sum(v == 3 for v in q)
 
 
+@pytest.mark.timeout(60)
+def test_gossip_takes_the_runs_descriptor_overrides_and_one_arm():
+    res = bench_gossip(
+        scenario="maze",
+        robots=2,
+        queries=2,
+        seeds=(0,),
+        popsize=4,
+        generations=1,
+        scenario_overrides={"horizon": 30},
+        descriptor="occupancy",
+        occupancy_smooth=2.0,
+        learner_params={"C": 100.0},
+        arms=(True,),
+    )
+    assert "without_gossip" not in res and res["with_gossip"]["robot_runs"] == 2
+    assert res["scenario_overrides"] == {"horizon": 30} and "goal_zones" not in res
+    assert res["descriptor"] == "occupancy" and res["occupancy_smooth"] == 2.0
+    assert res["learner_params"] == {"popsize": 4, "generations": 1, "C": 100.0}
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
