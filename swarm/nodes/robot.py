@@ -37,7 +37,9 @@ current best (the incumbent) and ``b`` the candidate (`docs/protocol.md` 5.2), s
 keeps the wire convention.
 
 Gossip. A robot adds a neighbour's constraint when the neighbour's scenario is its own and the
-descriptor dimension is its own (so the descriptors share one codebook), with weight the
+descriptor dimension is its own (so the descriptors are of one kind: by default 16 codebook states,
+48 occupancy cells or 64 for both; blurred and unblurred occupancy histograms are not told apart,
+so gossiping robots should share ``occupancy_smooth``), with weight the
 sender's competence estimate of that teacher; estimates at or below 1/2 (no better than a coin)
 are ignored. The constraint joins the learner's archive as two descriptor-only policies (no
 controller weights cross the wire), which APRIL's Ranking-SVM uses like any other constraint; a
