@@ -73,6 +73,23 @@ def test_seed_must_be_a_non_negative_integer(capsys):
     assert "--seed: expected a seed in [0, 2**63), got -1" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", ["run", "robots", "learn"])
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--descriptor", "grid"], "--descriptor: invalid choice: 'grid' (choose from"),
+        (["--occupancy-smooth", "-1"], "--occupancy-smooth: expected a finite non-negative"),
+        (["--occupancy-smooth", "nan"], "--occupancy-smooth: expected a finite non-negative"),
+        (["--occupancy-smooth", "two"], "--occupancy-smooth: expected a non-negative number"),
+    ],
+)
+def test_descriptor_flags_refuse_bad_values(capsys, command, flags, message):
+    with pytest.raises(SystemExit) as exc:
+        main([command, *(["maze"] if command != "robots" else []), *flags])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
 def _fake_run(d):
     d.mkdir()
     (d / "run.json").write_text(json.dumps({"config": {"scenario": "arena"}}))
