@@ -21,13 +21,15 @@
   shown trajectory's pairs, their expected information gain), imported from its module;
 - :mod:`swarm.safety.bio_irl`: Bayesian info-optimal IRL (a demonstrator who teaches: the infoGap
   likelihood), imported from its module;
+- :mod:`swarm.safety.bio_volume`: BIO-IRL's ideal infoGap, a volume ratio of the two BEC cones
+  (importance sampling on the sphere), imported from its module;
 - :mod:`swarm.safety.robots`: the same on the simulated robots: episodes of a stochastic
   controller, the descriptor utility as per-step rewards, per-decision importance sampling of a
   candidate controller, a safe-switch gate and safe steps toward a far target (HCPI on the
   segment), imported from its module.
 
 See ``docs/safety.md``, ``docs/behavior_search.md``, ``docs/safe_irl.md``, ``docs/critique.md``,
-``docs/bio_irl.md`` and ``docs/safety_robots.md``.
+``docs/bio_irl.md``, ``docs/bio_volume.md`` and ``docs/safety_robots.md``.
 """
 
 from __future__ import annotations
