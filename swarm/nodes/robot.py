@@ -907,6 +907,17 @@ def _ident(ev: StoredEvent) -> tuple[str, str, str]:
 SCAN_PERIOD_S = 0.05
 """Longest time [s] between two visits of every robot by `RobotHost._ask` (deadline checks)."""
 
+TOKEN_GRACE_S = 0.5
+"""How long [s] the queries of a teacher whose liveliness token went stay open.
+
+A teacher that answers and then leaves (``swarm teach --max-answers``) puts its last answer just
+before it withdraws its token, but the robot's session can deliver the withdrawal first (measured:
+about 1 run in 5 of a teacher leaving after 6 answers lost its last one, which was then refused
+as "not open" and asked again). During the grace the queries stay open, so that answer is
+accepted as any other; no new query goes to the teacher; a teacher whose token comes back within
+the grace keeps its queries. A teacher that died mid-query has its queries asked again this much
+later."""
+
 InboxItem = tuple[str, Any, str, Any, float]
 """``(what, node or None, key, payload or alive flag, arrival Unix time [s])``."""
 
@@ -938,6 +949,8 @@ class RobotHost:
         gossip: publish and accept gossip.
         status_period_s: how often each robot's status reply is refreshed [s].
         clock: Unix time source [s].
+        token_grace_s: how long the open queries of a teacher whose token went stay open
+            (`TOKEN_GRACE_S`) [s], >= 0.
         batch_queries: send the queries a robot asks one teacher in one step as one
             `QueryBatch` (the batch extension, `docs/protocol.md` 5.6), and give all of a step's
             queries that the learner does not route itself to one least-loaded teacher. Only
@@ -965,8 +978,17 @@ class RobotHost:
         clock: Callable[[], float] = time.time,
         batch_queries: bool = False,
         freeze_gc: bool = False,
+        token_grace_s: float = TOKEN_GRACE_S,
     ) -> None:
         ids = [r.robot_id for r in robots]
+        if not (
+            isinstance(token_grace_s, int | float)
+            and not isinstance(token_grace_s, bool)
+            and 0 <= token_grace_s < math.inf
+        ):
+            raise ValueError(
+                f"token_grace_s must be a finite number of seconds >= 0, got {token_grace_s!r}"
+            )
         if len(set(ids)) != len(ids):
             raise ValueError(f"robot ids must be unique, got {ids}")
         self.bus = bus
@@ -980,8 +1002,11 @@ class RobotHost:
         self.batch_queries = bool(batch_queries)
         self.freeze_gc = bool(freeze_gc)
         self.inbox: queue.SimpleQueue[InboxItem] = queue.SimpleQueue()
+        self.token_grace_s = float(token_grace_s)
         self.live: set[str] = set()
         self.live_order: list[str] = []
+        self.gone_at: dict[str, float] = {}
+        """teachers whose token went less than ``token_grace_s`` ago -> when (clock time [s])"""
         self.gossip_rejected = 0
         self._handles: list[Handle] = []
         self._last_status = -math.inf
@@ -1061,7 +1086,7 @@ class RobotHost:
             elif what == "gossip":
                 report.rejected += self._check_gossip(key, payload, arrived, gossips)
             else:
-                self._on_alive(key, payload)
+                self._on_alive(key, payload, arrived)
         events = [ev for _, ev, _ in answers] + [ev for _, ev in gossips]
         committed = self.store.commit(events)
         # the common case: every event stored (no duplicate), no lookup needed
@@ -1114,7 +1139,9 @@ class RobotHost:
                 out.append((node, ev))
         return 0
 
-    def _on_alive(self, key: str, alive: bool) -> None:
+    def _on_alive(self, key: str, alive: bool, arrived: float | None = None) -> None:
+        """A teacher's token came or went (``arrived``: when the callback saw it, clock time [s];
+        default now): its grace (`TOKEN_GRACE_S`) counts from then."""
         try:
             parsed = keys.parse(key)
         except ProtocolError:
@@ -1124,8 +1151,10 @@ class RobotHost:
         teacher = parsed.fields["teacher"]
         if alive:
             self.live.add(teacher)
-        else:
+            self.gone_at.pop(teacher, None)
+        elif teacher in self.live:
             self.live.discard(teacher)
+            self.gone_at[teacher] = self.clock() if arrived is None else arrived
         self.live_order = sorted(self.live)
         self._rescan = True
 
@@ -1138,6 +1167,7 @@ class RobotHost:
         """
         now = self.clock()
         live = self.live_order
+        holding = self._holding(now)
         if self._rescan or now - self._last_scan >= SCAN_PERIOD_S:
             self._rescan, self._last_scan = False, now
             nodes = self.robots
@@ -1146,7 +1176,7 @@ class RobotHost:
         self._active = {}
         for node in nodes:
             before = node.n_reassigned
-            node.waiting.extend(node.expire(now, self.live))
+            node.waiting.extend(node.expire(now, holding))
             report.reassigned += node.n_reassigned - before
             if node.done:
                 node.waiting.clear()
@@ -1177,6 +1207,18 @@ class RobotHost:
             if calibration is not None:
                 self._publish(*calibration)
                 report.sent += 1
+
+    def _holding(self, now: float) -> set[str]:
+        """The teachers whose open queries stay open: the live ones and those whose token went
+        less than ``token_grace_s`` ago (`TOKEN_GRACE_S`); a teacher leaves ``gone_at`` here
+        once its grace is over."""
+        if not self.gone_at:
+            return self.live
+        over = [t for t, at in self.gone_at.items() if now - at >= self.token_grace_s]
+        for t in over:
+            del self.gone_at[t]
+            self._rescan = True  # visit every robot now: the teacher's queries close
+        return self.live | self.gone_at.keys() if self.gone_at else self.live
 
     def _publish(self, key: str, payload: bytes) -> None:
         self.bus.publish(key, payload)

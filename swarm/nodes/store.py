@@ -9,7 +9,7 @@ duplicated answer cannot be stored twice.
 Tables:
 
 - ``incarnations(robot, n, started_at)``: one row per start of a robot; ``n`` goes into its query
-  ids (``r1-3-000007``) so that an answer to a query sent before a crash is never mistaken for an
+  ids (``q3-7``) so that an answer to a query sent before a crash is never mistaken for an
   answer to a new query with the same number.
 - ``events(robot, seq, kind, query_id, source, teacher, verdict, weight, competence,
   a_phi, b_phi, a_theta, b_theta, a_demo, b_demo, at, calibration)``: ``kind`` is ``answer``

@@ -15,7 +15,7 @@ from protocol.codec import decode, encode
 from protocol.messages import Answer, Query, Status
 from swarm.learners.harness import make_learner, make_teacher
 from swarm.learners.problem import PolicySearchProblem
-from swarm.nodes.robot import LearnerBrain, RobotHost, RobotNode
+from swarm.nodes.robot import TOKEN_GRACE_S, LearnerBrain, RobotHost, RobotNode
 from swarm.nodes.store import ArchiveStore
 from teachers.node import TeacherPool
 from tests.swarm.test_robot_node import SC, Clock, learner_node
@@ -136,6 +136,8 @@ def test_a_calibration_query_whose_teacher_leaves_is_dropped_not_reassigned(net)
     _, cal = net.answer_first_then_calibration()
     normal = [q for q in node.open.values() if q.pair.calibration_teacher is None]
     net.tokens.pop(cal.teacher).close()
+    net.host.step(0)  # the token's grace: the queries stay open
+    net.clock.t += TOKEN_GRACE_S
     report = net.host.step(0)
     assert report.reassigned >= 1
     assert not node.calibration_open and lrn.calibration_pending_ is None

@@ -3,6 +3,8 @@ reassignment, verdict convention, gossip, status, resume, and bad payloads."""
 
 from __future__ import annotations
 
+import math
+
 import msgspec
 import numpy as np
 import pytest
@@ -24,7 +26,14 @@ from protocol.messages import (
 )
 from swarm.learners.harness import make_learner, make_teacher
 from swarm.learners.problem import PolicySearchProblem
-from swarm.nodes.robot import FixedPairBrain, LearnerBrain, RobotHost, RobotNode, flip_verdict
+from swarm.nodes.robot import (
+    TOKEN_GRACE_S,
+    FixedPairBrain,
+    LearnerBrain,
+    RobotHost,
+    RobotNode,
+    flip_verdict,
+)
 from swarm.nodes.store import ArchiveStore
 from teachers.node import TeacherPool
 
@@ -251,14 +260,77 @@ def test_deadline_passes_then_the_pair_goes_to_another_teacher(one):
     assert [(e.query_id, e.verdict) for e in one.store.events("r1")] == [("q0-1", "tie")]
 
 
-def test_a_vanished_teacher_s_query_is_reassigned_at_once(one):
+def test_a_vanished_teacher_s_query_is_reassigned_after_the_token_grace(one):
     one.teacher("bob")
     one.host.step(0)
     first = one.queries[0][1]
+    t0 = one.clock.t
     one.tokens[first.teacher].close()
+    one.clock.t = t0 + TOKEN_GRACE_S - 0.01
     report = one.host.step(0)
-    assert report.reassigned == 1
+    assert (
+        report.reassigned == 0
+        and first.query_id in one.host.robots[0].open
+        and len(one.queries) == 1
+    )
+    one.clock.t = t0 + TOKEN_GRACE_S
+    report = one.host.step(0)
+    assert report.reassigned == 1 and first.query_id not in one.host.robots[0].open
     assert one.queries[1][1].teacher != first.teacher
+
+
+def test_an_answer_delivered_after_its_teachers_token_went_is_accepted(one):
+    """The teacher put its answer, then withdrew its token, and the robot saw the withdrawal
+    first: within the grace the query is still open, the answer counts once, nothing is asked
+    again; after the grace the query is closed and a late answer is refused."""
+    one.teacher("bob")
+    one.host.step(0)
+    first = one.queries[0][1]
+    one.tokens.pop(first.teacher).close()
+    assert one.host.step(0).reassigned == 0  # the withdrawal, alone
+    one.clock.t += TOKEN_GRACE_S / 2
+    one.answer(first, "b")
+    report = one.host.step(0)
+    assert (report.answers, report.reassigned, report.rejected) == (1, 0, 0)
+    assert [e.query_id for e in one.store.events("r1")] == [first.query_id]
+    # the next query goes to the teacher that is still live, and its teacher leaves for good
+    second = one.queries[1][1]
+    assert second.teacher != first.teacher
+    one.tokens.pop(second.teacher).close()
+    one.host.step(0)
+    one.clock.t += TOKEN_GRACE_S
+    assert one.host.step(0).reassigned == 1
+    one.answer(second, "a")
+    report = one.host.step(0)
+    assert (report.answers, report.rejected) == (0, 1)
+    node = one.host.robots[0]
+    assert node.rejections == {second.teacher: 1} and "which is not open" in node.last_error
+    assert [e.query_id for e in one.store.events("r1")] == [first.query_id]
+
+
+def test_a_teacher_back_within_the_grace_keeps_its_queries(one):
+    one.host.step(0)
+    first = one.queries[0][1]
+    one.tokens[first.teacher].close()
+    one.host.step(0)
+    one.clock.t += TOKEN_GRACE_S / 2
+    one.teacher(first.teacher)  # the same id declares a token again
+    one.host.step(0)
+    one.clock.t += TOKEN_GRACE_S
+    report = one.host.step(0)
+    assert report.reassigned == 0 and first.query_id in one.host.robots[0].open
+    one.answer(first, "a")
+    assert one.host.step(0).answers == 1
+
+
+def test_token_grace_must_be_a_finite_number_of_seconds(tmp_path):
+    store = ArchiveStore(tmp_path / "a.sqlite")
+    try:
+        for bad in (-0.1, math.inf, math.nan, True, "1"):
+            with pytest.raises(ValueError, match="token_grace_s must be a finite number"):
+                RobotHost(InMemoryBus(InMemoryHub()), S, [fixed_node()], store, token_grace_s=bad)
+    finally:
+        store.close()
 
 
 def test_no_live_teacher_no_query_and_spreading_over_teachers(tmp_path):
