@@ -473,7 +473,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _cmd_teach(args: argparse.Namespace) -> int:
-    from teachers.node import HumanTeacher, TeacherNode, TeacherQuit
+    from teachers.node import LEAVE_LINGER_S, HumanTeacher, TeacherNode, TeacherQuit
 
     _need_endpoint(args)
     scenario = None
@@ -501,6 +501,8 @@ def _cmd_teach(args: argparse.Namespace) -> int:
                 node.poll(0.1)
                 if args.max_answers is not None and node.answered >= args.max_answers:
                     break
+        if node.answered and not stop.is_set():  # leaving on its own: let the last answer land
+            stop.wait(LEAVE_LINGER_S)
         _say(f"teacher {args.id}: {node.answered} answers, {node.n_rejected} rejected")
         return 0
     finally:

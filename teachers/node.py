@@ -55,6 +55,7 @@ from protocol.messages import Answer, AnswerBatch, Query, QueryBatch, is_identif
 from teachers.base import Teacher, Verdict
 
 __all__ = [
+    "LEAVE_LINGER_S",
     "HumanTeacher",
     "TeacherNode",
     "TeacherPool",
@@ -63,6 +64,13 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+LEAVE_LINGER_S = 1.0
+"""How long [s] a teacher process that stops on its own (``--max-answers``, a person typing
+``q``) keeps its token after its last answer: the withdrawal can reach a robot before that
+answer (`docs/protocol.md` section 3), and a robot that closes the query on the withdrawal
+refuses it. The reference robots wait themselves (`swarm.nodes.robot.TOKEN_GRACE_S`); this is
+for the others."""
 
 _SEEN_CAPACITY = 1_000_000
 """Remembered ``(robot, query_id)`` pairs for duplicate detection (oldest forgotten first)."""
