@@ -21,6 +21,7 @@ __all__ = [
     "unit",
     "positive_float",
     "positive_int",
+    "seconds",
     "seed",
 ]
 
@@ -79,6 +80,13 @@ nonnegative_float = _checked(
     "a finite non-negative number",
 )
 """A finite number >= 0."""
+seconds = _checked(
+    float,
+    lambda v: v > 0 and math.isfinite(v),
+    "a positive number of seconds",
+    "a finite positive number of seconds",
+)
+"""A duration [s]: a finite number > 0."""
 open_unit = _checked(float, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
 """A number in (0, 1), e.g. a failure probability or a quantile."""
 unit = _checked(float, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]")

@@ -11,6 +11,9 @@
         a process hosting a shard of robots (``--resume DIR`` continues from its archive).
     swarm teach --connect ENDPOINT --id NAME [--simulated LEVEL --scenario S]
         a teacher: a person at the terminal (a/b/=/s/q), or a simulated one in its own process.
+    swarm status --connect ENDPOINT [--robot R] [--json]
+        every robot's status (iteration, archive, answers and rejections per teacher,
+        competence estimates, utilities), read from their status queryables.
 
 Credentials: ``--user``/``--password`` or ``--zenoh-config FILE`` (``swarm router`` takes
 ``--users FILE`` and a ``--zenoh-config FILE`` its flags are written over, e.g. for TLS). SIGTERM and SIGINT stop a
@@ -34,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 from swarm.cli_args import add_rerun, nonnegative_float, positive_float, positive_int
 from swarm.cli_args import id_list as _ids
 from swarm.cli_args import key_values as _params
+from swarm.cli_args import seconds as seconds_type
 from swarm.cli_args import seed as seed_type
 
 if TYPE_CHECKING:
@@ -151,6 +155,16 @@ def register(subparsers: Any) -> None:
     add_rerun(t, "default for a human teacher: spawn a viewer showing each query's pair")
     _add_credentials(t)
     t.set_defaults(handler=_cmd_teach)
+
+    q = subparsers.add_parser("status", help="the robots' status, read over the network")
+    q.add_argument("--connect", default=None, help="the hub's endpoint")
+    q.add_argument("--robot", default=None, help="one robot's id (default: every robot)")
+    q.add_argument(
+        "--timeout", type=seconds_type, default=2.0, help="how long to wait for replies [s]"
+    )
+    q.add_argument("--json", action="store_true", help="one JSON object instead of lines")
+    _add_credentials(q)
+    q.set_defaults(handler=_cmd_status)
 
 
 # ---------------------------------------------------------------------- helpers
@@ -467,6 +481,47 @@ def _cmd_robots(args: argparse.Namespace) -> int:
             host.stop()
         bus.close()
         store.close()
+
+
+# ---------------------------------------------------------------------- status
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    from protocol.messages import check_identifier
+    from swarm.nodes.status import read_status, status_lines, status_record
+
+    _need_endpoint(args)
+    check_identifier("--swarm-id", args.swarm_id)
+    if args.robot is not None:
+        check_identifier("--robot", args.robot)
+    bus = _open(args)
+    try:
+        report = read_status(bus, args.swarm_id, args.robot, timeout_s=args.timeout)
+    finally:
+        bus.close()
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "swarm": args.swarm_id,
+                    "robots": [status_record(s) for s in report.statuses],
+                    "refused": [{"key": k, "reason": why} for k, why in report.refused],
+                }
+            ),
+            flush=True,
+        )
+    else:
+        for line in status_lines(report):
+            _say(line)
+    if not report.statuses:
+        print(
+            f"swarm status: no robot replied on {report.expr} within {args.timeout:g} s "
+            f"(is the swarm id {args.swarm_id!r}, and are its robots up?)",
+            file=sys.stderr,
+            flush=True,
+        )
+        return 1
+    return 0
 
 
 # ---------------------------------------------------------------------- teach
