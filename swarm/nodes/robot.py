@@ -911,9 +911,9 @@ TOKEN_GRACE_S = 0.5
 """How long [s] the queries of a teacher whose liveliness token went stay open.
 
 A teacher that answers and then leaves (``swarm teach --max-answers``) puts its last answer just
-before it withdraws its token, but the robot's session can deliver the withdrawal first (measured:
-about 1 run in 5 of a teacher leaving after 6 answers lost its last one, which was then refused
-as "not open" and asked again). During the grace the queries stay open, so that answer is
+before it withdraws its token, but the robot's session can deliver the withdrawal first (measured
+without the grace: a teacher leaving after 6 answers lost its last one in 9 of 60 runs, refused
+as "not open" and asked again; with it, 0 of 20). During the grace the queries stay open, so that answer is
 accepted as any other; no new query goes to the teacher; a teacher whose token comes back within
 the grace keeps its queries. A teacher that died mid-query has its queries asked again this much
 later."""
