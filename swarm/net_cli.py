@@ -293,8 +293,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _summary_text(summary: RunSummary) -> str:
-    """The end-of-run lines of `swarm run`: answers per teacher, each robot's hidden utility
-    and queries to goal (``-``: not reached, also for a robot with no metrics row yet), robots in
+    """The end-of-run lines of `swarm run`: answers per teacher, the constraints accepted by
+    gossip (when any), each robot's hidden utility and queries to goal (``-``: not reached, also for a robot with no metrics row yet), robots in
     the run's order."""
     answers = ", ".join(f"{t} {n}" for t, n in sorted(summary.answers_per_teacher.items()))
     robots = list(
@@ -306,14 +306,19 @@ def _summary_text(summary: RunSummary) -> str:
     goal = [summary.queries_to_goal.get(r) for r in robots]
     reached = sum(q is not None for q in goal)
     goals = ", ".join(f"{r} {'-' if q is None else q}" for r, q in zip(robots, goal, strict=True))
-    return (
+    lines = [
         f"{'done' if summary.done else 'stopped'} in {summary.seconds:.1f} s, run directory "
-        f"{summary.out}\n"
+        f"{summary.out}",
         f"  answers per teacher: {answers or 'none'}; {summary.reassigned} reassigned, "
-        f"{summary.rejected} rejected\n"
-        f"  hidden utility of each robot's best: {utility or 'none'}\n"
-        f"  queries to goal: {goals or 'none'} (reached by {reached} of {len(robots)})"
-    )
+        f"{summary.rejected} rejected",
+    ]
+    if summary.gossip:
+        lines.append(f"  gossip: {summary.gossip} constraints accepted from neighbours")
+    lines += [
+        f"  hidden utility of each robot's best: {utility or 'none'}",
+        f"  queries to goal: {goals or 'none'} (reached by {reached} of {len(robots)})",
+    ]
+    return "\n".join(lines)
 
 
 _RUN_FILES = ("run.json", "archive.sqlite", "metrics.csv")

@@ -290,6 +290,7 @@ class RunSummary:
         reassigned: queries closed unanswered and asked again, over all robots.
         rejected: rejected messages, over all robots.
         seconds: wall time of the loop [s].
+        gossip: constraints the robots accepted from their neighbours, over all robots.
     """
 
     out: Path
@@ -302,6 +303,7 @@ class RunSummary:
     reassigned: int
     rejected: int
     seconds: float
+    gossip: int = 0
 
 
 def _queries_to_goal(rows: Sequence[Mapping[str, Any]]) -> dict[str, int | None]:
@@ -439,6 +441,7 @@ def run_swarm(
             reassigned=sum(n.n_reassigned for n in host.robots),
             rejected=sum(sum(n.rejections.values()) for n in host.robots),
             seconds=time.monotonic() - t0,
+            gossip=sum(n.n_gossip for n in host.robots),
         )
     finally:
         if host is not None:

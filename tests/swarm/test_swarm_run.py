@@ -83,6 +83,11 @@ def test_end_of_run_summary_counts_every_robot_of_the_run():
         "  queries to goal: r2 -, r10 2 (reached by 1 of 2)",
     ]
     empty = RunSummary(Path("runs/z"), "tcp/127.0.0.1:7447", False, {}, {}, {}, {}, 0, 0, 0.0)
+    gossiped = RunSummary(Path("runs/g"), "tcp/127.0.0.1:7447", True, {}, {}, {}, {}, 0, 0, 0.0, 7)
+    assert (
+        _summary_text(gossiped).splitlines()[2]
+        == "  gossip: 7 constraints accepted from neighbours"
+    )
     assert _summary_text(empty).splitlines()[2:] == [
         "  hidden utility of each robot's best: none",
         "  queries to goal: none (reached by 0 of 0)",
@@ -180,6 +185,9 @@ def test_single_process_run_writes_the_run_directory(tmp_path):
     assert all(float(r["teacher_error_rate"]) == 0.0 for r in oracle_rows)
     with ArchiveStore(tmp_path / "run" / "archive.sqlite") as store:
         assert [store.counts(r)["answer"] for r in ("r0", "r1", "r2")] == [4, 4, 4]
+        # every gossiped constraint the run counted is stored, and some were (3 robots, 12 answers)
+        stored_gossip = sum(store.counts(r).get("gossip", 0) for r in ("r0", "r1", "r2"))
+        assert summary.gossip == stored_gossip > 0
     # resuming a finished run does nothing more and keeps the archive
     again = run_swarm(config, tmp_path / "run", progress=None)
     assert again.done and again.answers == {"r0": 4, "r1": 4, "r2": 4}
