@@ -63,8 +63,9 @@ class Args:
     """CMA-ES generations of APRIL's / PPL's self-training per query"""
     sigma0: float = 0.5
     """CMA-ES initial step size (all learners)"""
-    out: str = "docs/results/standard_rl"
-    """output directory for results.json and the plot"""
+    out: str = "runs/standard_rl"
+    """output directory for results_<problem>.json and the plot (the committed results are in
+    docs/results/standard_rl, written with that --out)"""
     smooth: float = 0.0
     """blur every descriptor (the 6 x 6 state histogram) with a Gaussian kernel of this many
     cells (`swarm.descriptors.smooth_occupancy`), for every learner and IRL alike; 0: none"""

@@ -45,6 +45,11 @@ def test_smoke_tiny_budgets(tmp_path, capsys, problem):
     assert "APRIL median reaches IRL median after" in capsys.readouterr().out
 
 
+def test_default_out_is_a_scratch_directory_not_the_committed_results():
+    assert rs.Args().out == "runs/standard_rl"
+    assert rs.parse_args([]).out == "runs/standard_rl"
+
+
 def test_unknown_problem():
     with pytest.raises(
         ValueError, match=re.escape("problem must be one of ['cancer', 'mountain_car'], got 'x'")
