@@ -404,6 +404,10 @@ def run_swarm(
             ).start_thread()
         if progress is not None:
             progress(f"swarm {config.swarm_id}: hub {endpoint}, run directory {out}")
+            progress(
+                f"each robot's status, from another terminal: swarm status --connect {endpoint} "
+                f"--swarm-id {config.swarm_id}"
+            )
             if not config.teachers:
                 progress(
                     "no simulated teachers: the robots wait for outside teachers, e.g. "

@@ -227,8 +227,20 @@ def test_cli_run_with_an_outside_teacher_joining_through_listen(tmp_path):
     try:
         first = run.stdout.readline()
         assert first.startswith(f"swarm s0: hub {endpoint}"), first
+        watch = run.stdout.readline()
+        assert f"swarm status --connect {endpoint} --swarm-id s0" in watch, watch
         hint = run.stdout.readline()
         assert hint.startswith("no simulated teachers") and f"--connect {endpoint}" in hint, hint
+        # the advertised command, while the robots wait for a teacher: both report 0 answers
+        status = subprocess.run(
+            [*cmd, "status", "--connect", endpoint, "--json"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        assert status.returncode == 0, status.stderr
+        robots = json.loads(status.stdout)["robots"]
+        assert [(r["robot"], r["answers_total"]) for r in robots] == [("r0", 0), ("r1", 0)]
         teacher = subprocess.Popen(
             [
                 *cmd,
