@@ -27,7 +27,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from swarm.cli_args import add_rerun, key_values, nonnegative_float, positive_int  # noqa: E402
+from swarm.cli_args import add_rerun, blur_cells, key_values, positive_int  # noqa: E402
 from swarm.cli_args import seed as seed_type  # noqa: E402
 
 __all__ = ["main", "build_parser"]
@@ -106,7 +106,7 @@ def _add_learn(sub) -> None:
     )
     p.add_argument(
         "--occupancy-smooth",
-        type=nonnegative_float,
+        type=blur_cells,
         default=0.0,
         help="blur the occupancy histogram with a Gaussian kernel of this many grid cells",
     )

@@ -13,6 +13,7 @@ __all__ = [
     "add_dataclass_args",
     "add_rerun",
     "arg_field",
+    "blur_cells",
     "id_list",
     "key_values",
     "nonnegative_float",
@@ -80,13 +81,20 @@ nonnegative_float = _checked(
     "a finite non-negative number",
 )
 """A finite number >= 0."""
+blur_cells = _checked(
+    float,
+    lambda v: 0 <= v <= 100.0,
+    "a number of grid cells",
+    "a number of grid cells in [0, 100]",
+)
+"""An occupancy blur [cells] in [0, 100] (`swarm.descriptors.MAX_OCCUPANCY_SMOOTH`)."""
 seconds = _checked(
     float,
-    lambda v: v > 0 and math.isfinite(v),
+    lambda v: 0 < v <= 1e6,
     "a positive number of seconds",
-    "a finite positive number of seconds",
+    "a positive number of seconds up to 1e6",
 )
-"""A duration [s]: a finite number > 0."""
+"""A duration [s]: a number in (0, 1e6] (Zenoh refuses timeouts beyond about 1.8e10 s)."""
 open_unit = _checked(float, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
 """A number in (0, 1), e.g. a failure probability or a quantile."""
 unit = _checked(float, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]")

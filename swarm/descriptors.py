@@ -169,6 +169,12 @@ def occupancy_histogram(
     return (h / max(h.sum(), 1.0)).ravel()
 
 
+MAX_OCCUPANCY_SMOOTH = 100.0
+"""The largest blur [cells] `smooth_occupancy` takes: far beyond any grid here (8 x 6 by default),
+where the blurred histogram is flat; scipy's kernel has 6 sigma + 1 taps, so an unbounded sigma
+could exhaust memory or overflow."""
+
+
 def smooth_occupancy(h: np.ndarray, bins: tuple[int, int], sigma: float) -> np.ndarray:
     """An occupancy histogram blurred by a Gaussian kernel of ``sigma`` cells, renormalized.
 
@@ -197,10 +203,11 @@ def smooth_occupancy(h: np.ndarray, bins: tuple[int, int], sigma: float) -> np.n
     if not (
         isinstance(sigma, int | float | np.integer | np.floating)
         and not isinstance(sigma, bool)
-        and np.isfinite(sigma)
-        and sigma >= 0
+        and 0 <= sigma <= MAX_OCCUPANCY_SMOOTH
     ):
-        raise ValueError(f"sigma must be a finite number of cells >= 0, got {sigma!r}")
+        raise ValueError(
+            f"sigma must be a number of cells in [0, {MAX_OCCUPANCY_SMOOTH:g}], got {sigma!r}"
+        )
     if sigma == 0:
         return a.copy()
     g = gaussian_filter(a.reshape(ny, nx), sigma=float(sigma), mode="constant", truncate=3.0)

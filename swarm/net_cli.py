@@ -34,7 +34,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from swarm.cli_args import add_rerun, nonnegative_float, positive_float, positive_int
+from swarm.cli_args import add_rerun, blur_cells, positive_float, positive_int
 from swarm.cli_args import id_list as _ids
 from swarm.cli_args import key_values as _params
 from swarm.cli_args import seconds as seconds_type
@@ -90,7 +90,7 @@ def _add_learning(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--occupancy-smooth",
-        type=nonnegative_float,
+        type=blur_cells,
         default=0.0,
         help="blur the occupancy histogram with a Gaussian kernel of this many grid cells",
     )
@@ -519,12 +519,13 @@ def _cmd_status(args: argparse.Namespace) -> int:
         for line in status_lines(report):
             _say(line)
     if not report.statuses:
-        print(
-            f"swarm status: no robot replied on {report.expr} within {args.timeout:g} s "
-            f"(is the swarm id {args.swarm_id!r}, and are its robots up?)",
-            file=sys.stderr,
-            flush=True,
+        why = (
+            f"no valid reply on {report.expr} ({len(report.refused)} refused, listed above)"
+            if report.refused
+            else f"no robot replied on {report.expr} within {args.timeout:g} s (is the swarm "
+            f"id {args.swarm_id!r}, and are its robots up?)"
         )
+        print(f"swarm status: {why}", file=sys.stderr, flush=True)
         return 1
     return 0
 

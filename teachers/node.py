@@ -65,7 +65,7 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-LEAVE_LINGER_S = 1.0
+LEAVE_LINGER_S = 0.5
 """How long [s] a teacher process that stops on its own (``--max-answers``, a person typing
 ``q``) keeps its token after its last answer: the withdrawal can reach a robot before that
 answer (`docs/protocol.md` section 3), and a robot that closes the query on the withdrawal

@@ -17,7 +17,13 @@ import scenarios
 from protocol.demonstration import Demonstration
 from scenarios.base import Scenario
 from swarm.controllers import Controller
-from swarm.descriptors import Codebook, codebook_for, occupancy_histogram, smooth_occupancy
+from swarm.descriptors import (
+    MAX_OCCUPANCY_SMOOTH,
+    Codebook,
+    codebook_for,
+    occupancy_histogram,
+    smooth_occupancy,
+)
 from swarm.env import observation_size
 from swarm.rollout import Rollouts
 
@@ -83,8 +89,15 @@ class PolicySearchProblem:
         if self.descriptor not in DESCRIPTORS:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
         sm = self.occupancy_smooth
-        if isinstance(sm, bool) or not isinstance(sm, int | float) or not 0 <= sm < np.inf:
-            raise ValueError(f"occupancy_smooth must be a finite number >= 0, got {sm!r}")
+        if (
+            isinstance(sm, bool)
+            or not isinstance(sm, int | float)
+            or not 0 <= sm <= MAX_OCCUPANCY_SMOOTH
+        ):
+            raise ValueError(
+                f"occupancy_smooth must be a number of cells in [0, {MAX_OCCUPANCY_SMOOTH:g}], "
+                f"got {sm!r}"
+            )
         self._runner = Rollouts(self.scenario, self.controller, self.codebook, record_logs=False)
 
     @property

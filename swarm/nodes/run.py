@@ -38,6 +38,7 @@ import numpy as np
 import scenarios
 from protocol.bus import Bus
 from protocol.messages import is_identifier
+from swarm.descriptors import MAX_OCCUPANCY_SMOOTH as MAX_SMOOTH
 from swarm.learners.harness import LEARNERS, make_learner, make_teacher
 from swarm.learners.problem import DESCRIPTORS, PolicySearchProblem
 from swarm.nodes.robot import LearnerBrain, RobotHost, RobotNode, StepReport
@@ -124,8 +125,10 @@ class RunConfig:
         if self.descriptor not in DESCRIPTORS:
             raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
         sm = self.occupancy_smooth
-        if isinstance(sm, bool) or not isinstance(sm, int | float) or not (0 <= sm < math.inf):
-            raise ValueError(f"occupancy_smooth must be a finite number >= 0, got {sm!r}")
+        if isinstance(sm, bool) or not isinstance(sm, int | float) or not 0 <= sm <= MAX_SMOOTH:
+            raise ValueError(
+                f"occupancy_smooth must be a number of cells in [0, {MAX_SMOOTH:g}], got {sm!r}"
+            )
         self.occupancy_smooth = float(sm)
         make_learner(self.learner, **self.learner_params)  # validates its hyperparameters
         for spec in self.teachers:

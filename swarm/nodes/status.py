@@ -23,7 +23,10 @@ from protocol.codec import decode
 from protocol.errors import ProtocolError
 from protocol.messages import Status, check_identifier
 
-__all__ = ["StatusReport", "read_status", "status_lines", "status_record"]
+__all__ = ["MAX_REFUSED_SHOWN", "StatusReport", "read_status", "status_lines", "status_record"]
+
+MAX_REFUSED_SHOWN = 20
+"""Refused replies `status_lines` lists one by one (the rest are counted)."""
 
 
 @dataclass
@@ -101,7 +104,8 @@ def _num(x: float | None, fmt: str = ".3g") -> str:
 
 def status_lines(report: StatusReport) -> list[str]:
     """Readable lines: one per robot (iteration, archive size, answers and rejections per
-    teacher, competence estimates, utilities), then one per refused reply."""
+    teacher, competence estimates, utilities), then one per refused reply (its key quoted, so a
+    key with a newline cannot pass for a robot's line; at most `MAX_REFUSED_SHOWN`)."""
     lines = []
     for s in report.statuses:
         answers = ", ".join(f"{t} {n}" for t, n in sorted(s.answers.items())) or "none"
@@ -114,5 +118,8 @@ def status_lines(report: StatusReport) -> list[str]:
             f"competence {competence}, estimated utility {_num(s.utility) if known else '-'}, "
             f"hidden utility {_num(s.true_utility)}"
         )
-    lines += [f"refused a reply on {key}: {why}" for key, why in report.refused]
+    shown = report.refused[:MAX_REFUSED_SHOWN]
+    lines += [f"refused a reply on {key!r}: {why}" for key, why in shown]
+    if len(report.refused) > len(shown):
+        lines.append(f"... and {len(report.refused) - len(shown)} more refused replies")
     return lines

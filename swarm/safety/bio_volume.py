@@ -34,7 +34,8 @@ Estimator (:func:`cone_volumes`, ``method="is"``):
    Farkas, ``scipy.optimize.nnls`` residual ``<= tol``, as SCOT's redundancy test): gap 0, no
    sampling. ``A ∩ B`` without interior (the largest ``t`` with ``rows @ x >= t``,
    ``|x|_inf <= 1``, a linear program, is ``<= tol``): gap 1 (with both ``A`` and ``B`` without
-   interior the ratio is ``0 / 0``: ``ValueError``);
+   interior, and not equal, the ratio is ``0 / 0``: ``ValueError``; equal cones are gap 0 even
+   without interior);
 2. ``measure="sphere"``: every direction orthogonal to all rows of both cones is a lineality
    direction of both (one-hot features make ``(1, ..., 1)`` one), and for the rotation-invariant
    measure ``vol(C' x L) = vol(C')``, so the rows are expressed in an orthonormal basis of their

@@ -78,9 +78,13 @@ def test_seed_must_be_a_non_negative_integer(capsys):
     ("flags", "message"),
     [
         (["--descriptor", "grid"], "--descriptor: invalid choice: 'grid' (choose from"),
-        (["--occupancy-smooth", "-1"], "--occupancy-smooth: expected a finite non-negative"),
-        (["--occupancy-smooth", "nan"], "--occupancy-smooth: expected a finite non-negative"),
-        (["--occupancy-smooth", "two"], "--occupancy-smooth: expected a non-negative number"),
+        (["--occupancy-smooth", "-1"], "--occupancy-smooth: expected a number of grid cells in"),
+        (["--occupancy-smooth", "nan"], "--occupancy-smooth: expected a number of grid cells in"),
+        (
+            ["--occupancy-smooth", "1e308"],
+            "expected a number of grid cells in [0, 100], got 1e+308",
+        ),
+        (["--occupancy-smooth", "two"], "--occupancy-smooth: expected a number of grid cells, got"),
     ],
 )
 def test_descriptor_flags_refuse_bad_values(capsys, command, flags, message):

@@ -122,8 +122,9 @@ def test_smooth_occupancy_keeps_mass_and_sigma_zero_is_identity():
     "h, bins, sigma, match",
     [
         (np.ones(5) / 5, (2, 3), 1.0, r"h must have shape \(6,\) for bins \(2, 3\), got \(5,\)"),
-        (np.ones(6) / 6, (2, 3), -1.0, "sigma must be a finite number of cells >= 0, got -1.0"),
-        (np.ones(6) / 6, (2, 3), float("nan"), "sigma must be a finite number of cells >= 0"),
+        (np.ones(6) / 6, (2, 3), -1.0, r"sigma must be a number of cells in \[0, 100\], got -1.0"),
+        (np.ones(6) / 6, (2, 3), float("nan"), r"sigma must be a number of cells in \[0, 100\]"),
+        (np.ones(6) / 6, (2, 3), 1e308, r"in \[0, 100\], got 1e\+308"),
     ],
 )
 def test_smooth_occupancy_refuses_bad_input(h, bins, sigma, match):
@@ -210,5 +211,5 @@ def test_histogram_of_no_robot_and_blur_widths_of_numpy_types():
     assert np.allclose(
         smooth_occupancy(h, (3, 2), np.float32(0.5)), smooth_occupancy(h, (3, 2), 0.5)
     )
-    with pytest.raises(ValueError, match="sigma must be a finite number"):
+    with pytest.raises(ValueError, match="sigma must be a number of cells in"):
         smooth_occupancy(h, (3, 2), True)

@@ -222,8 +222,9 @@ def test_problem_occupancy_smooth_blurs_the_occupancy_histogram():
     (c,), (cs,) = occ.evaluate(theta), smooth.evaluate(theta)
     np.testing.assert_allclose(cs.phi, smooth_occupancy(c.phi, (8, 6), 1.0))
     assert not np.allclose(cs.phi, c.phi) and smooth.descriptor_dim == 48
-    with pytest.raises(ValueError, match="occupancy_smooth must be a finite number >= 0, got -1"):
-        PolicySearchProblem(sc, seed=0, codebook=occ.codebook, occupancy_smooth=-1)
+    for bad in (-1, 1e9):
+        with pytest.raises(ValueError, match=rf"occupancy_smooth must be .* \[0, 100\], got {bad}"):
+            PolicySearchProblem(sc, seed=0, codebook=occ.codebook, occupancy_smooth=bad)
 
 
 def test_ibps_through_the_harness_reports_competence(tmp_path):

@@ -90,6 +90,18 @@ def test_status_of_one_robot_as_lines(swarm, capsys):
 
 
 @pytest.mark.timeout(60)
+def test_status_with_only_refused_replies_says_so(swarm, capsys):
+    ep, _ = swarm
+    assert main(["status", "--connect", ep, "--swarm-id", S, "--robot", "r8"]) == 1
+    out, err = capsys.readouterr()
+    assert out.splitlines() == [
+        f"refused a reply on {keys.status(S, 'r8')!r}: Status.robot 'r7' disagrees with the "
+        "key's 'r8'"
+    ]
+    assert f"no valid reply on {keys.status(S, 'r8')} (1 refused, listed above)" in err
+
+
+@pytest.mark.timeout(60)
 def test_status_of_an_empty_swarm_fails_with_a_pointer(swarm, capsys):
     ep, _ = swarm
     assert main(["status", "--connect", ep, "--swarm-id", "nobody", "--timeout", "0.5"]) == 1
@@ -114,7 +126,7 @@ def test_status_timeout_must_be_finite(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["status", "--connect", "tcp/127.0.0.1:7447", "--timeout", "inf"])
     assert exc.value.code == 2
-    assert "--timeout: expected a finite positive number of seconds, got inf" in (
+    assert "--timeout: expected a positive number of seconds up to 1e6, got inf" in (
         capsys.readouterr().err
     )
 
@@ -137,5 +149,5 @@ def test_status_lines_of_a_report_by_hand():
     assert status_lines(report) == [
         "r1: iteration 3, archive 7, answers 2 (t1 2), rejected none, competence t1 0.88, "
         "estimated utility 0.25, hidden utility 1.5",
-        "refused a reply on swarm/x/status/r9: bad",
+        "refused a reply on 'swarm/x/status/r9': bad",
     ]

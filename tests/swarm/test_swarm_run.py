@@ -103,16 +103,25 @@ def test_config_refuses_bad_input():
         RunConfig(scenario="nowhere")
     with pytest.raises(ValueError, match=r"descriptor must be one of .*'occupancy'.*got 'grid'"):
         RunConfig(descriptor="grid")
-    for bad in (-1.0, float("nan"), float("inf"), True, "2"):
-        with pytest.raises(ValueError, match=r"occupancy_smooth must be a finite number >= 0"):
+    for bad in (-1.0, float("nan"), float("inf"), 1e9, True, "2"):
+        with pytest.raises(
+            ValueError, match=r"occupancy_smooth must be a number of cells in \[0, 100\]"
+        ):
             RunConfig(occupancy_smooth=bad)
 
 
-def test_cli_descriptor_choices_are_the_problems():
+def test_cli_descriptor_choices_and_blur_bound_are_the_problems():
+    import argparse
+
+    from swarm.cli_args import blur_cells
+    from swarm.descriptors import MAX_OCCUPANCY_SMOOTH
     from swarm.learners.problem import DESCRIPTORS
     from swarm.net_cli import _DESCRIPTORS
 
     assert _DESCRIPTORS == DESCRIPTORS
+    assert blur_cells(str(MAX_OCCUPANCY_SMOOTH)) == MAX_OCCUPANCY_SMOOTH
+    with pytest.raises(argparse.ArgumentTypeError):
+        blur_cells(str(MAX_OCCUPANCY_SMOOTH * 1.0001))
 
 
 @pytest.mark.timeout(90)
