@@ -714,10 +714,21 @@ class RobotNode:
 
     # ------------------------------------------------------------------ asking
 
-    def expire(self, now: float, live: set[str]) -> list[Pair]:
-        """Close queries past their deadline or whose teacher vanished; return the pairs to
-        ask again (a calibration pair is dropped instead: it was meant for that teacher)."""
-        gone = [q for q in self.open.values() if now > q.deadline_at or q.teacher not in live]
+    def expire(
+        self, now: float, live: set[str], sent_before: dict[str, float] | None = None
+    ) -> list[Pair]:
+        """Close queries past their deadline, whose teacher is not in ``live``, or sent to a
+        teacher of ``sent_before`` no later than its time there (a teacher that left and came
+        back: the queries it had before are closed); return the pairs to ask again (a
+        calibration pair is dropped instead: it was meant for that teacher)."""
+        cut = sent_before or {}
+        gone = [
+            q
+            for q in self.open.values()
+            if now > q.deadline_at
+            or q.teacher not in live
+            or (q.teacher in cut and q.sent_at <= cut[q.teacher])
+        ]
         again = []
         for q in gone:
             del self.open[q.query_id]
@@ -916,7 +927,9 @@ without the grace: a teacher leaving after 6 answers lost its last one in 9 of 6
 as "not open" and asked again; with it, 0 of 20). During the grace the queries stay open, so that answer is
 accepted as any other; no new query goes to the teacher; a teacher whose token comes back within
 the grace keeps its queries. A teacher that died mid-query has its queries asked again this much
-later."""
+later. A teacher whose token comes back within the grace (most often a new process or session,
+which never saw the queries) keeps the queries it was sent before the withdrawal only until the
+grace ends: they are closed then, and what it answered before that is accepted."""
 
 InboxItem = tuple[str, Any, str, Any, float]
 """``(what, node or None, key, payload or alive flag, arrival Unix time [s])``."""
@@ -1006,7 +1019,8 @@ class RobotHost:
         self.live: set[str] = set()
         self.live_order: list[str] = []
         self.gone_at: dict[str, float] = {}
-        """teachers whose token went less than ``token_grace_s`` ago -> when (clock time [s])"""
+        """teachers whose token went less than ``token_grace_s`` ago -> when (clock time [s]);
+        a teacher back within its grace stays here until the grace ends"""
         self.gossip_rejected = 0
         self._handles: list[Handle] = []
         self._last_status = -math.inf
@@ -1150,8 +1164,7 @@ class RobotHost:
             return
         teacher = parsed.fields["teacher"]
         if alive:
-            self.live.add(teacher)
-            self.gone_at.pop(teacher, None)
+            self.live.add(teacher)  # its grace, if any, still closes the queries sent before
         elif teacher in self.live:
             self.live.discard(teacher)
             self.gone_at[teacher] = self.clock() if arrived is None else arrived
@@ -1167,7 +1180,7 @@ class RobotHost:
         """
         now = self.clock()
         live = self.live_order
-        holding = self._holding(now)
+        holding, sent_before = self._holding(now)
         if self._rescan or now - self._last_scan >= SCAN_PERIOD_S:
             self._rescan, self._last_scan = False, now
             nodes = self.robots
@@ -1176,7 +1189,7 @@ class RobotHost:
         self._active = {}
         for node in nodes:
             before = node.n_reassigned
-            node.waiting.extend(node.expire(now, holding))
+            node.waiting.extend(node.expire(now, holding, sent_before))
             report.reassigned += node.n_reassigned - before
             if node.done:
                 node.waiting.clear()
@@ -1208,17 +1221,20 @@ class RobotHost:
                 self._publish(*calibration)
                 report.sent += 1
 
-    def _holding(self, now: float) -> set[str]:
-        """The teachers whose open queries stay open: the live ones and those whose token went
-        less than ``token_grace_s`` ago (`TOKEN_GRACE_S`); a teacher leaves ``gone_at`` here
+    def _holding(self, now: float) -> tuple[set[str], dict[str, float] | None]:
+        """``(holding, sent_before)`` for `RobotNode.expire`: the teachers whose open queries
+        stay open (the live ones and those whose token went less than ``token_grace_s`` ago,
+        `TOKEN_GRACE_S`), and, for a teacher whose grace ended while its token is back, the time
+        its token went (its queries sent until then close). A teacher leaves ``gone_at`` here
         once its grace is over."""
         if not self.gone_at:
-            return self.live
+            return self.live, None
         over = [t for t, at in self.gone_at.items() if now - at >= self.token_grace_s]
+        sent_before = {t: self.gone_at[t] for t in over if t in self.live} or None
         for t in over:
             del self.gone_at[t]
             self._rescan = True  # visit every robot now: the teacher's queries close
-        return self.live | self.gone_at.keys() if self.gone_at else self.live
+        return (self.live | self.gone_at.keys() if self.gone_at else self.live), sent_before
 
     def _publish(self, key: str, payload: bytes) -> None:
         self.bus.publish(key, payload)

@@ -308,19 +308,36 @@ def test_an_answer_delivered_after_its_teachers_token_went_is_accepted(one):
     assert [e.query_id for e in one.store.events("r1")] == [first.query_id]
 
 
-def test_a_teacher_back_within_the_grace_keeps_its_queries(one):
-    one.host.step(0)
-    first = one.queries[0][1]
-    one.tokens[first.teacher].close()
-    one.host.step(0)
-    one.clock.t += TOKEN_GRACE_S / 2
-    one.teacher(first.teacher)  # the same id declares a token again
-    one.host.step(0)
-    one.clock.t += TOKEN_GRACE_S
-    report = one.host.step(0)
-    assert report.reassigned == 0 and first.query_id in one.host.robots[0].open
-    one.answer(first, "a")
-    assert one.host.step(0).answers == 1
+def test_a_teacher_back_within_the_grace_answers_until_it_ends_then_its_old_queries_close(tmp_path):
+    """A token that goes and comes back is most often a new process, which never saw the
+    queries: within the grace what it answers counts; at its end the queries sent before the
+    withdrawal close and are asked again, and those sent after the comeback stay open."""
+    net = Net(tmp_path, [fixed_node(max_open=2, max_queries=6)])
+    try:
+        net.teacher("alice")
+        net.host.step(0)
+        node = net.host.robots[0]
+        q1, q2 = (q for _, q in net.queries)
+        t0 = net.clock.t
+        net.tokens.pop("alice").close()
+        net.host.step(0)
+        net.clock.t = t0 + TOKEN_GRACE_S / 2
+        net.teacher("alice")  # the same id declares a token again
+        net.answer(q1, "a")  # the teacher's answer to a query of before
+        report = net.host.step(0)
+        assert (report.answers, report.reassigned) == (1, 0)
+        q3 = net.queries[2][1]  # asked after the comeback, to the only teacher
+        assert q3.teacher == "alice" and set(node.open) == {q2.query_id, q3.query_id}
+        net.clock.t = t0 + TOKEN_GRACE_S
+        report = net.host.step(0)
+        assert report.reassigned == 1 and q2.query_id not in node.open
+        assert q3.query_id in node.open  # sent after the comeback: it stays
+        assert len(net.queries) == 4  # the closed query's pair, asked again
+        net.answer(q2, "a")  # too late: the query closed with the grace
+        report = net.host.step(0)
+        assert (report.answers, report.rejected) == (0, 1)
+    finally:
+        net.close()
 
 
 def test_token_grace_must_be_a_finite_number_of_seconds(tmp_path):
