@@ -414,7 +414,8 @@ class BIOIRL(PolicyWalkBIRL):
     with the BIO log-likelihood; :meth:`evd_samples` is inherited.
 
     Hyperparameters:
-        lam: ``lambda >= 0``, the weight of infoGap (0: i.i.d. BIRL).
+        lam: ``lambda >= 0``, the weight of infoGap (0: i.i.d. BIRL); 2 by default, the value
+            chosen on tuning tasks (``docs/bio_irl.md``).
         c: demonstrator confidence in the softmax likelihood, > 0.
         horizon: the teacher's candidate trajectory length; None means the longest given one.
         starts: the teacher's candidate start states; None means every state.
@@ -443,7 +444,7 @@ class BIOIRL(PolicyWalkBIRL):
 
     def __init__(
         self,
-        lam: float = 10.0,
+        lam: float = 2.0,
         c: float = 50.0,
         horizon: int | None = None,
         starts: np.ndarray | None = None,

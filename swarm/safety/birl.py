@@ -162,7 +162,10 @@ def expected_value_difference(
     """
     w = grid.weights if weights is None else np.asarray(weights, dtype=np.float64)
     v_star, _, _ = grid.policy_iteration(w)
-    return float(grid.start @ v_star) - grid.expected_value(policy, w)
+    best = float(grid.start @ v_star)
+    d = best - grid.expected_value(policy, w)
+    # an optimal policy's value can exceed V* by round-off (about 1e-16): that is 0, not a gain
+    return 0.0 if -1e-9 * max(1.0, abs(best)) < d < 0.0 else d
 
 
 @dataclass(frozen=True)

@@ -219,3 +219,25 @@ def test_evd_samples_refuse_another_world(grid):
     other = FeatureGrid.random(FeatureGridConfig(p_success=0.9), np.random.default_rng(5))
     with pytest.raises(ValueError, match="needs the world the posterior was fitted on"):
         birl.evd_samples(other, pi)
+
+
+def test_evd_of_an_optimal_policy_is_zero_not_round_off_below():
+    """Another optimal policy (ties broken the other way) can be valued above V* by about 1e-16;
+    its EVD is then exactly 0, while a policy that is truly worse still has EVD > 0."""
+    from scenarios.mdps.feature_grid import FeatureGrid, FeatureGridConfig
+    from swarm.safety.birl import expected_value_difference
+
+    below = 0
+    for seed in range(10):
+        g = FeatureGrid.random(
+            FeatureGridConfig(5, 5, 5, 25, 1.0, 0.9), np.random.default_rng(seed)
+        )
+        v, q, pi = g.policy_iteration()
+        alt = pi.copy()
+        ties = (np.abs(q - v[:, None]) < 1e-12) & (np.arange(g.n_actions) != pi[:, None])
+        for s_, a in zip(*np.nonzero(ties), strict=True):
+            alt[s_] = a
+        below += float(g.start @ v) - g.expected_value(alt, g.weights) < 0.0
+        assert expected_value_difference(g, alt) == 0.0
+        assert expected_value_difference(g, (pi + 1) % g.n_actions) > 0.0
+    assert below >= 3  # the round-off case occurs (5 of these 10 seeds when written)
