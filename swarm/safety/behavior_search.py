@@ -56,6 +56,7 @@ backward recursion over the horizon (no enumeration), for checks and measurement
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -323,6 +324,14 @@ def exact_mse(
             pv = p @ v[t + 1] if t + 1 < horizon else np.zeros_like(r)
             m = np.einsum("sa,sa->s", k, r**2 + 2.0 * g * r * pv + g**2 * (p @ m))
         second = float(mdp.start @ m)
+    if not math.isfinite(second):
+        low = float(pi_b[pi_e > 0.0].min())
+        raise ValueError(
+            f"the {estimator.upper()} second moment overflows to {second}: the behavior policy "
+            f"gives {low:.3g} to an action the target takes (e.g. a behavior policy gradient "
+            "step size too large for the returns' scale); expected a behavior policy whose "
+            "importance ratios stay finite over the horizon"
+        )
     value = policy_value(mdp, pi_e, horizon)
     return max(second - value**2, 0.0)  # >= 0 up to round-off
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 import re
 
 import numpy as np
@@ -445,3 +446,14 @@ def test_states_and_actions_out_of_range_are_refused(tiny):
     n_a = chain.transitions.shape[1]
     with pytest.raises(ValueError, match=re.escape(f"actions must be in [0, {n_a}), got [0, 7]")):
         optimal_behavior_probs(chain, pi_e, np.zeros((1, 2), dtype=int), np.array([[0, 7]]))
+
+
+@pytest.mark.parametrize("estimator", ["is", "pdis"])
+def test_exact_mse_refuses_a_behavior_policy_whose_ratios_overflow(tiny, estimator):
+    # pi_b gives 1e-200 to action 1, which pi_e takes with 0.3 / 0.8: each step multiplies the
+    # second moment by about 1e200, so three steps overflow float64 (a diverged BPG step)
+    pi_b = np.array([[1.0 - 1e-200, 1e-200], [1.0 - 1e-200, 1e-200]])
+    with pytest.raises(ValueError, match=r"second moment overflows to (inf|nan).* gives 1e-200"):
+        exact_mse(tiny, PI_E_TINY, pi_b, L_TINY, estimator)
+    # a small but safe probability still gives the exact, finite value
+    assert math.isfinite(exact_mse(tiny, PI_E_TINY, np.array([[0.9, 0.1], [0.9, 0.1]]), L_TINY))
