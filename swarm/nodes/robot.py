@@ -14,8 +14,9 @@ one loop (`RobotHost.step`). Zenoh callbacks run on their own threads: here they
    `Status` reply (served by its ``status/<robot>`` queryable, which only returns the last
    bytes the loop prepared), before asking, so that none of this runs while the answers to
    the queries asked next come back;
-4. follow the teachers' liveliness tokens: a query whose teacher vanished, or whose deadline
-   passed, is closed and its pair asked again, under a new query id, to another live teacher;
+4. follow the teachers' liveliness tokens: a query whose deadline passed, or whose teacher's
+   token has been gone for `TOKEN_GRACE_S`, is closed and its pair asked again, under a new
+   query id, to another live teacher;
 5. ask for new pairs (the learner's ``next_query``; this is where self-training runs) and send
    each to one live teacher: the learner's ``select_teacher(teachers, challenger, incumbent)``
    when it has one, else the live teacher this robot has the fewest open queries with (then the
@@ -27,8 +28,9 @@ one loop (`RobotHost.step`). Zenoh callbacks run on their own threads: here they
    answered pair, sent as an ordinary `Query` to the teacher the learner names (nothing on the
    wire tells it apart). At most one is open, beside the learner's window of ``max_open``; it
    counts against ``max_queries``; its answer goes to ``tell_calibration`` and is stored with
-   ``calibration = 1`` (so ``--resume`` replays it as one); past its deadline or when its
-   teacher leaves it is dropped (``cancel_calibration``), not asked again.
+   ``calibration = 1`` (so ``--resume`` replays it as one); past its deadline or once its
+   teacher's token has been gone for the grace it is dropped (``cancel_calibration``), not
+   asked again.
 
 Verdict convention. A learner's ``next_query()`` returns ``(challenger, incumbent)`` and its
 ``tell`` reads ``a`` as "the challenger is better". On the wire a query's ``a`` is the robot's
@@ -718,8 +720,8 @@ class RobotNode:
         self, now: float, live: set[str], sent_before: dict[str, float] | None = None
     ) -> list[Pair]:
         """Close queries past their deadline, whose teacher is not in ``live``, or sent to a
-        teacher of ``sent_before`` no later than its time there (a teacher that left and came
-        back: the queries it had before are closed); return the pairs to ask again (a
+        teacher of ``sent_before`` before its time there (a teacher that left and came back: the
+        queries sent before it came back are closed); return the pairs to ask again (a
         calibration pair is dropped instead: it was meant for that teacher)."""
         cut = sent_before or {}
         gone = [
@@ -727,7 +729,7 @@ class RobotNode:
             for q in self.open.values()
             if now > q.deadline_at
             or q.teacher not in live
-            or (q.teacher in cut and q.sent_at <= cut[q.teacher])
+            or (q.teacher in cut and q.sent_at < cut[q.teacher])
         ]
         again = []
         for q in gone:
@@ -924,12 +926,13 @@ TOKEN_GRACE_S = 0.5
 A teacher that answers and then leaves (``swarm teach --max-answers``) puts its last answer just
 before it withdraws its token, but the robot's session can deliver the withdrawal first (measured
 without the grace: a teacher leaving after 6 answers lost its last one in 9 of 60 runs, refused
-as "not open" and asked again; with it, 0 of 20). During the grace the queries stay open, so that answer is
-accepted as any other; no new query goes to the teacher; a teacher whose token comes back within
-the grace keeps its queries. A teacher that died mid-query has its queries asked again this much
-later. A teacher whose token comes back within the grace (most often a new process or session,
-which never saw the queries) keeps the queries it was sent before the withdrawal only until the
-grace ends: they are closed then, and what it answered before that is accepted."""
+as "not open" and asked again; with it, 0 of 20). During the grace the queries stay open, so that
+answer is accepted as any other, and no new query goes to the teacher. A teacher that died
+mid-query has its queries asked again this much later. A teacher whose token comes back within
+the grace (most often a new process or session, which never saw the queries) gets new queries;
+the ones sent before it came back close when the grace ends, and what it answered before that is
+accepted. The grace is judged when the loop runs, after it has taken in what arrived: an answer
+that arrives within one loop step after the grace can still be accepted."""
 
 InboxItem = tuple[str, Any, str, Any, float]
 """``(what, node or None, key, payload or alive flag, arrival Unix time [s])``."""
@@ -1021,6 +1024,8 @@ class RobotHost:
         self.gone_at: dict[str, float] = {}
         """teachers whose token went less than ``token_grace_s`` ago -> when (clock time [s]);
         a teacher back within its grace stays here until the grace ends"""
+        self._back_at: dict[str, float] = {}
+        """teachers of ``gone_at`` whose token came back -> when (clock time [s])"""
         self.gossip_rejected = 0
         self._handles: list[Handle] = []
         self._last_status = -math.inf
@@ -1163,11 +1168,15 @@ class RobotHost:
         if parsed.kind != "alive_teacher" or parsed.fields["swarm"] != self.swarm_id:
             return
         teacher = parsed.fields["teacher"]
+        at = self.clock() if arrived is None else arrived
         if alive:
             self.live.add(teacher)  # its grace, if any, still closes the queries sent before
+            if teacher in self.gone_at:
+                self._back_at[teacher] = at
         elif teacher in self.live:
             self.live.discard(teacher)
-            self.gone_at[teacher] = self.clock() if arrived is None else arrived
+            self.gone_at[teacher] = at
+            self._back_at.pop(teacher, None)
         self.live_order = sorted(self.live)
         self._rescan = True
 
@@ -1225,14 +1234,16 @@ class RobotHost:
         """``(holding, sent_before)`` for `RobotNode.expire`: the teachers whose open queries
         stay open (the live ones and those whose token went less than ``token_grace_s`` ago,
         `TOKEN_GRACE_S`), and, for a teacher whose grace ended while its token is back, the time
-        its token went (its queries sent until then close). A teacher leaves ``gone_at`` here
+        its token came back (its queries sent before then close: they went to the process that
+        left, or were sent before the robot saw it leave). A teacher leaves ``gone_at`` here
         once its grace is over."""
         if not self.gone_at:
             return self.live, None
         over = [t for t, at in self.gone_at.items() if now - at >= self.token_grace_s]
-        sent_before = {t: self.gone_at[t] for t in over if t in self.live} or None
+        sent_before = {t: self._back_at[t] for t in over if t in self.live} or None
         for t in over:
             del self.gone_at[t]
+            self._back_at.pop(t, None)
             self._rescan = True  # visit every robot now: the teacher's queries close
         return (self.live | self.gone_at.keys() if self.gone_at else self.live), sent_before
 
