@@ -37,7 +37,7 @@ import zenoh
 
 IDENT, LABEL = re.compile(r"[A-Za-z0-9_-]{1,64}"), re.compile(r"[A-Za-z0-9_.:-]{1,128}")
 MAX_PAYLOAD, MAX_BATCH, INT_MAX, REMEMBER = 4 * 1024 * 1024, 256, 2**63 - 1, 1_000_000
-LINGER_S = 1.0  # keep the token this long after the last answer (see the end of main)
+LINGER_S = 0.5  # keep the token this long after the last answer (see the end of main)
 QUERY = {"query_id", "robot", "teacher", "scenario", "iteration", "sent_at", "deadline_s", "a", "b"}
 
 
@@ -235,9 +235,9 @@ def main(argv: list[str] | None = None) -> int:
                 answered += len(answers)
                 last_answer = time.monotonic()
     finally:
-        # A robot closes the queries of a teacher whose token vanished and refuses their answers
-        # from then on, and Zenoh may deliver the token's withdrawal before an answer put just
-        # before it: give the last answers a head start.
+        # Robots SHOULD keep a leaving teacher's queries open for a grace period, but not all do,
+        # and the withdrawal can overtake the last answer: keep the token a moment longer
+        # (protocol.md section 3).
         time.sleep(max(0.0, last_answer + LINGER_S - time.monotonic()))
         token.undeclare()
         sub.undeclare()

@@ -158,6 +158,8 @@ def test_bad_input_is_skipped_and_counted() -> None:
                 break
             time.sleep(0.05)
         near, far1, far2 = demo((0, 0), (0.6, 0.8)), demo((0, 0), (1.2, 1.6)), demo((0, 0), (2, 0))
+        ints = {**demo((0, 0), (3, 4)), "dt": 1}
+        ints["tracks"] = [[[0, 0, 0], [3, 4, 0]]]
         # near travels 1 m, far1 and far2 2 m: q-1 is "b", q-2 "a", q-3 "tie"
         bad_row = demo((0, 0))
         bad_row["tracks"][0][0] = [0.0, 0.0]
@@ -174,6 +176,10 @@ def test_bad_input_is_skipped_and_counted() -> None:
             msgspec.msgpack.encode(query("q-1", near, far1)),
             msgspec.msgpack.encode(query("q-1", near, far1)),  # duplicate
             msgspec.msgpack.encode(query("q-2", far2, near)),
+            # integers where floats are expected (receivers MUST accept them): 5 m against 1 m
+            msgspec.msgpack.encode(
+                query("q-4", ints, near, sent_at=int(time.time()), deadline_s=30)
+            ),
             msgspec.msgpack.encode(  # a batch: q-1 is left out as a duplicate
                 {
                     "kind": "query_batch",
@@ -187,7 +193,7 @@ def test_bad_input_is_skipped_and_counted() -> None:
         hub.put("swarm/s0/query/bob/r1", payloads[-2])  # another teacher's key: never seen
         for payload in payloads:
             hub.put("swarm/s0/query/far/r1", payload)
-        got = [answers.get(timeout=20) for _ in range(3)]  # in order: one sender, one link
+        got = [answers.get(timeout=20) for _ in range(4)]  # in order: one sender, one link
         assert proc.poll() is None  # alive after all of it
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=20)
@@ -195,15 +201,16 @@ def test_bad_input_is_skipped_and_counted() -> None:
         stop(proc)
         sub.undeclare()
         hub.close()
-    assert [(m["kind"], m.get("query_id"), m.get("verdict")) for m in got[:2]] == [
+    assert [(m["kind"], m.get("query_id"), m.get("verdict")) for m in got[:3]] == [
         ("answer", "q-1", "b"),
         ("answer", "q-2", "a"),
+        ("answer", "q-4", "a"),
     ]
-    assert got[2]["kind"] == "answer_batch"
-    assert [(m["query_id"], m["verdict"]) for m in got[2]["answers"]] == [("q-3", "tie")]
+    assert got[3]["kind"] == "answer_batch"
+    assert [(m["query_id"], m["verdict"]) for m in got[3]["answers"]] == [("q-3", "tie")]
     assert proc.returncode == 0, err
     assert final_counts(err) == {
-        "answered": 3,
+        "answered": 4,
         "late": 0,
         "skipped": {"malformed": 2, "wrong_kind": 1, "wrong_version": 1, "not_for_me": 1,
                     "non_finite": 1, "stale": 1, "duplicate": 2},
