@@ -22,7 +22,15 @@ from scipy.cluster.vq import kmeans2
 
 from scenarios.base import Scenario
 
-__all__ = ["Codebook", "cache_dir", "codebook_for", "occupancy_histogram", "smooth_occupancy"]
+__all__ = [
+    "MAX_OCCUPANCY_SMOOTH",
+    "Codebook",
+    "cache_dir",
+    "check_blur",
+    "codebook_for",
+    "occupancy_histogram",
+    "smooth_occupancy",
+]
 
 
 def cache_dir() -> Path:
@@ -175,6 +183,20 @@ where the blurred histogram is flat; scipy's kernel has 6 sigma + 1 taps, so an 
 could exhaust memory or overflow."""
 
 
+def check_blur(name: str, sigma: object) -> float:
+    """``sigma`` as a float, if it is an occupancy blur [cells] in ``[0, MAX_OCCUPANCY_SMOOTH]``
+    (a Python or numpy number, not a bool); else a ValueError naming ``name``."""
+    if not (
+        isinstance(sigma, int | float | np.integer | np.floating)
+        and not isinstance(sigma, bool)
+        and 0 <= sigma <= MAX_OCCUPANCY_SMOOTH
+    ):
+        raise ValueError(
+            f"{name} must be a number of cells in [0, {MAX_OCCUPANCY_SMOOTH:g}], got {sigma!r}"
+        )
+    return float(sigma)
+
+
 def smooth_occupancy(h: np.ndarray, bins: tuple[int, int], sigma: float) -> np.ndarray:
     """An occupancy histogram blurred by a Gaussian kernel of ``sigma`` cells, renormalized.
 
@@ -200,14 +222,7 @@ def smooth_occupancy(h: np.ndarray, bins: tuple[int, int], sigma: float) -> np.n
     a = np.asarray(h, dtype=np.float64)
     if a.shape != (nx * ny,):
         raise ValueError(f"h must have shape {(nx * ny,)} for bins {bins}, got {a.shape}")
-    if not (
-        isinstance(sigma, int | float | np.integer | np.floating)
-        and not isinstance(sigma, bool)
-        and 0 <= sigma <= MAX_OCCUPANCY_SMOOTH
-    ):
-        raise ValueError(
-            f"sigma must be a number of cells in [0, {MAX_OCCUPANCY_SMOOTH:g}], got {sigma!r}"
-        )
+    sigma = check_blur("sigma", sigma)
     if sigma == 0:
         return a.copy()
     g = gaussian_filter(a.reshape(ny, nx), sigma=float(sigma), mode="constant", truncate=3.0)

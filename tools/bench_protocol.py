@@ -403,18 +403,14 @@ def bench_gossip(
         "queries": queries,
         "seeds": list(seeds),
         "teachers": list(teachers),
-        "horizon": horizon,
-        "goal_zones": goal_zones,
     }
-    overrides = (
-        {"horizon": horizon, "goal_zones": goal_zones}
-        if scenario_overrides is None
-        else dict(scenario_overrides)
-    )
-    params = {"popsize": popsize, "generations": generations, **(learner_params or {})}
-    if scenario_overrides is not None:
-        del out["horizon"], out["goal_zones"]
+    if scenario_overrides is None:  # the arena's two fields, recorded at the top level
+        overrides = {"horizon": horizon, "goal_zones": goal_zones}
+        out.update(overrides)
+    else:
+        overrides = dict(scenario_overrides)
         out["scenario_overrides"] = overrides
+    params = {"popsize": popsize, "generations": generations, **(learner_params or {})}
     out.update(descriptor=descriptor, occupancy_smooth=occupancy_smooth, learner_params=params)
     for gossip in arms:
         reached, censored = [], 0

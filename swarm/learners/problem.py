@@ -18,8 +18,8 @@ from protocol.demonstration import Demonstration
 from scenarios.base import Scenario
 from swarm.controllers import Controller
 from swarm.descriptors import (
-    MAX_OCCUPANCY_SMOOTH,
     Codebook,
+    check_blur,
     codebook_for,
     occupancy_histogram,
     smooth_occupancy,
@@ -27,10 +27,18 @@ from swarm.descriptors import (
 from swarm.env import observation_size
 from swarm.rollout import Rollouts
 
-__all__ = ["DESCRIPTORS", "Candidate", "PolicySearchProblem"]
+__all__ = ["DESCRIPTORS", "Candidate", "PolicySearchProblem", "check_descriptor"]
 
 #: the behavioral descriptors a problem can use
 DESCRIPTORS = ("sensorimotor", "occupancy", "both")
+
+
+def check_descriptor(descriptor: object, occupancy_smooth: object) -> tuple[str, float]:
+    """``(descriptor, occupancy_smooth)`` checked: one of `DESCRIPTORS`, and a blur [cells] in
+    ``[0, MAX_OCCUPANCY_SMOOTH]`` (`swarm.descriptors.check_blur`) as a float."""
+    if descriptor not in DESCRIPTORS:
+        raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {descriptor!r}")
+    return str(descriptor), check_blur("occupancy_smooth", occupancy_smooth)
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,22 +90,13 @@ class PolicySearchProblem:
     rollouts: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
+        self.descriptor, self.occupancy_smooth = check_descriptor(
+            self.descriptor, self.occupancy_smooth
+        )
         self.scenario = scenarios.get(self.scenario)
         self.controller = Controller(observation_size(self.scenario), hidden=self.hidden)
         if self.codebook is None:
             self.codebook = codebook_for(self.scenario)
-        if self.descriptor not in DESCRIPTORS:
-            raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
-        sm = self.occupancy_smooth
-        if (
-            isinstance(sm, bool)
-            or not isinstance(sm, int | float)
-            or not 0 <= sm <= MAX_OCCUPANCY_SMOOTH
-        ):
-            raise ValueError(
-                f"occupancy_smooth must be a number of cells in [0, {MAX_OCCUPANCY_SMOOTH:g}], "
-                f"got {sm!r}"
-            )
         self._runner = Rollouts(self.scenario, self.controller, self.codebook, record_logs=False)
 
     @property

@@ -38,9 +38,8 @@ import numpy as np
 import scenarios
 from protocol.bus import Bus
 from protocol.messages import is_identifier
-from swarm.descriptors import MAX_OCCUPANCY_SMOOTH as MAX_SMOOTH
 from swarm.learners.harness import LEARNERS, make_learner, make_teacher
-from swarm.learners.problem import DESCRIPTORS, PolicySearchProblem
+from swarm.learners.problem import PolicySearchProblem, check_descriptor
 from swarm.nodes.robot import LearnerBrain, RobotHost, RobotNode, StepReport
 from swarm.nodes.store import ArchiveStore
 from swarm.plots import REQUIRED_COLUMNS, write_metrics_csv
@@ -122,14 +121,9 @@ class RunConfig:
         if bad or len(set(ids)) != len(ids):
             raise ValueError(f"robot ids must be unique identifiers, got {ids}")
         scenarios.get(self.scenario, **self.scenario_overrides)  # validates both
-        if self.descriptor not in DESCRIPTORS:
-            raise ValueError(f"descriptor must be one of {DESCRIPTORS}, got {self.descriptor!r}")
-        sm = self.occupancy_smooth
-        if isinstance(sm, bool) or not isinstance(sm, int | float) or not 0 <= sm <= MAX_SMOOTH:
-            raise ValueError(
-                f"occupancy_smooth must be a number of cells in [0, {MAX_SMOOTH:g}], got {sm!r}"
-            )
-        self.occupancy_smooth = float(sm)
+        self.descriptor, self.occupancy_smooth = check_descriptor(
+            self.descriptor, self.occupancy_smooth
+        )
         make_learner(self.learner, **self.learner_params)  # validates its hyperparameters
         for spec in self.teachers:
             make_teacher(spec, self.scenario_obj, seed=0)  # validates the spec
