@@ -38,6 +38,7 @@ import zenoh
 IDENT, LABEL = re.compile(r"[A-Za-z0-9_-]{1,64}"), re.compile(r"[A-Za-z0-9_.:-]{1,128}")
 MAX_PAYLOAD, MAX_BATCH, INT_MAX, REMEMBER = 4 * 1024 * 1024, 256, 2**63 - 1, 1_000_000
 LINGER_S = 0.5  # keep the token this long after the last answer (see the end of main)
+DEMONSTRATION = {"policy", "descriptor", "dt", "tracks"}
 QUERY = {"query_id", "robot", "teacher", "scenario", "iteration", "sent_at", "deadline_s", "a", "b"}
 
 
@@ -50,9 +51,16 @@ def check(ok: object, detail: str, reason: str = "malformed") -> None:
         raise Skip(reason, detail)
 
 
+def envelope(m: object, detail: str) -> dict:
+    """``m`` itself once it is a map with ``kind`` and ``v`` (msgpack maps decode to dicts)."""
+    if not (isinstance(m, dict) and "v" in m and "kind" in m):
+        raise Skip("malformed", detail)
+    return m
+
+
 def message(m: object, kind: str, required: set[str], optional: frozenset = frozenset()) -> dict:
     """Checks a (nested) message map: ``v`` is the int 1, ``kind`` and the field names."""
-    check(isinstance(m, dict) and "v" in m and "kind" in m, f"{kind}: not a map with kind and v")
+    m = envelope(m, f"{kind}: not a map with kind and v")
     check(type(m["v"]) is int and m["v"] == 1, f"{kind}: v={m['v']!r}", "wrong_version")
     check(m["kind"] == kind, f"expected kind {kind!r}, got {m['kind']!r}")
     names = set(m) - {"kind", "v"}
@@ -65,14 +73,15 @@ def name(x: object, what: str, pattern: re.Pattern = IDENT) -> None:
 
 
 def number(x: object, what: str, positive: bool = False) -> None:
-    check(type(x) in (int, float), f"{what}: not a number")
+    if isinstance(x, bool) or not isinstance(x, int | float):  # a bool is an int too
+        raise Skip("malformed", f"{what}: not a number")
     check(math.isfinite(x), f"{what}={x!r}", "non_finite")
     check(x > 0 or not positive, f"{what}={x!r}, expected > 0")
 
 
 def demonstration(d: object, what: str) -> int:
     """Validates a demonstration (section 5.1); returns its descriptor length."""
-    message(d, "demonstration", {"policy", "descriptor", "dt", "tracks"}, frozenset({"summary"}))
+    d = message(d, "demonstration", DEMONSTRATION, frozenset({"summary"}))
     name(d["policy"], f"{what}.policy", LABEL)
     desc, tracks, summary = d["descriptor"], d["tracks"], d.get("summary", {})
     check(isinstance(desc, list) and desc, f"{what}.descriptor: expected a non-empty array")
@@ -95,7 +104,7 @@ def demonstration(d: object, what: str) -> int:
 
 def query(q: object) -> dict:
     """Validates a query (section 5.2)."""
-    message(q, "query", QUERY)
+    q = message(q, "query", QUERY)
     for field in ("query_id", "robot", "teacher", "scenario"):
         name(q[field], field)
     check(type(q["iteration"]) is int and 0 <= q["iteration"] <= INT_MAX, "iteration")
@@ -115,7 +124,7 @@ def decode(key: str, payload: bytes, prefix: str, me: str) -> tuple[str, dict, l
         m = msgspec.msgpack.decode(payload)
     except Exception as e:  # not msgpack, trailing bytes, nested too deeply
         raise Skip("malformed", f"not one msgpack value: {e}") from None
-    check(isinstance(m, dict) and "v" in m and "kind" in m, "not a map with kind and v")
+    m = envelope(m, "not a map with kind and v")
     check(type(m["v"]) is int and m["v"] == 1, f"v={m['v']!r}", "wrong_version")
     check(m["kind"] in ("query", "query_batch"), f"kind={m['kind']!r}", "wrong_kind")
     if m["kind"] == "query":
@@ -166,12 +175,14 @@ def main(argv: list[str] | None = None) -> int:
     if a.user is not None:
         conf.insert_json5("transport/auth/usrpwd/user", json.dumps(a.user))
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(a.password or ""))
-    stop, inbox = threading.Event(), queue.Queue()
+    stop = threading.Event()
+    inbox: queue.Queue[tuple[str, bytes, float]] = queue.Queue()  # (key, payload, arrival)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     prefix, me = f"swarm/{a.swarm_id}/", a.id
     seen: collections.OrderedDict = collections.OrderedDict()  # accepted (robot, query_id)
-    skipped, answered, late, last_log, last_answer = collections.Counter(), 0, 0, 0.0, -1e9
+    skipped: collections.Counter[str] = collections.Counter()  # refusals by reason
+    answered, late, last_log, last_answer = 0, 0, 0.0, -1e9
 
     def count(s: Skip) -> None:  # count every refusal; log without flooding
         nonlocal last_log

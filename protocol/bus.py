@@ -31,7 +31,7 @@ import threading
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable
-from typing import Any, Final
+from typing import Any, Final, TypeVar
 
 from protocol.errors import BusClosed, InvalidKey
 
@@ -64,6 +64,8 @@ QueryHandler = Callable[[str, bytes], "bytes | None"]
 """``handler(query_key_expr, query_payload) -> reply payload`` (None: no reply)."""
 
 _FORBIDDEN: Final = frozenset("#?$")
+
+_T = TypeVar("_T")
 
 
 def validate_key_expr(key_expr: str, *, concrete: bool = False) -> str:
@@ -291,11 +293,11 @@ class Bus(ABC):
 
     @staticmethod
     def _check_timeout(timeout_s: object) -> float:
-        if type(timeout_s) not in (int, float) or not (
-            math.isfinite(timeout_s) and timeout_s > 0  # type: ignore[arg-type]
+        if (type(timeout_s) is int or type(timeout_s) is float) and (  # exact: no bool
+            math.isfinite(timeout_s) and timeout_s > 0
         ):
-            raise ValueError(f"timeout_s must be a positive finite number, got {timeout_s!r}")
-        return float(timeout_s)  # type: ignore[arg-type]
+            return float(timeout_s)
+        raise ValueError(f"timeout_s must be a positive finite number, got {timeout_s!r}")
 
     def _register(self, handle: Handle) -> Handle:
         with self._state_lock:
@@ -463,7 +465,8 @@ class InMemoryBus(Bus):
             hub._tokens.remove(entry)
             last = hub._token_count(entry.key_expr) == 0
             targets = self._liveliness_targets(entry.key_expr) if last else []
-        self._forget(entry.handle)  # type: ignore[arg-type]
+        if entry.handle is not None:  # set by declare_liveliness before the token can drop
+            self._forget(entry.handle)
         hub._enqueue([_deliver(e, entry.key_expr, False) for e in targets])
 
     def _liveliness_targets(self, key: str) -> list[_Entry]:
@@ -530,14 +533,15 @@ class InMemoryBus(Bus):
 
     def _undeclare(self, registry: list[_Entry], entry: _Entry) -> None:
         self.hub._remove(registry, entry)
-        self._forget(entry.handle)  # type: ignore[arg-type]
+        if entry.handle is not None:  # set by _declare before it can be undeclared
+            self._forget(entry.handle)
 
 
 def _bad_reply(key: str, reply: object) -> None:
     raise TypeError(f"queryable on {key!r} must return bytes or None, got {type(reply).__name__}")
 
 
-def drain(inbox: queue.Queue, timeout: float) -> list:
+def drain(inbox: queue.Queue[_T] | queue.SimpleQueue[_T], timeout: float) -> list[_T]:
     """Everything queued in ``inbox``, waiting up to ``timeout`` [s] for the first item; an
     item queued while a callback answers is taken by the next call."""
     try:

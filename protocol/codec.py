@@ -31,7 +31,8 @@ semantic rules.
 from __future__ import annotations
 
 import math
-from typing import Any, Final, Union
+import types
+from typing import Any, Final, TypeVar, Union, overload
 
 import msgspec
 import numpy as np
@@ -63,7 +64,18 @@ __all__ = ["MAX_PAYLOAD_BYTES", "decode", "demo_to_msg", "encode", "kind_of", "m
 MAX_PAYLOAD_BYTES: Final = 4 * 1024 * 1024
 """Largest payload accepted or produced [bytes] (4 MiB; a 2 x 500-step Query is ~60 kB)."""
 
-_KINDS: Final[dict[type, str]] = {cls: cls.__struct_config__.tag for cls in MESSAGE_TYPES}
+_M = TypeVar("_M", bound=Message)
+_M2 = TypeVar("_M2", bound=Message)
+
+
+def _tag_of(cls: type[msgspec.Struct]) -> str:
+    tag = cls.__struct_config__.tag
+    if not isinstance(tag, str):  # every message class has a str tag (protocol.messages)
+        raise RuntimeError(f"message class {cls.__name__} must have a str tag, got {tag!r}")
+    return tag
+
+
+_KINDS: Final[dict[type, str]] = {cls: _tag_of(cls) for cls in MESSAGE_TYPES}
 _BY_KIND: Final[dict[str, type]] = {kind: cls for cls, kind in _KINDS.items()}
 
 
@@ -125,8 +137,13 @@ _WIRE: Final[dict[type, type]] = {DemonstrationMsg: _mirror(DemonstrationMsg, {}
 _WIRE_DEMO: Final = _WIRE[DemonstrationMsg]
 for _cls in (Query, Answer, Gossip, Status):
     _WIRE[_cls] = _mirror(_cls, {DemonstrationMsg: _tag_checked(_WIRE_DEMO)})
-_WIRE[QueryBatch] = _mirror(QueryBatch, {list[Query]: list[_tag_checked(_WIRE[Query])]})
-_WIRE[AnswerBatch] = _mirror(AnswerBatch, {list[Answer]: list[_tag_checked(_WIRE[Answer])]})
+# types.GenericAlias(list, (x,)) is what list[x] builds, for a runtime value x
+_WIRE[QueryBatch] = _mirror(
+    QueryBatch, {list[Query]: types.GenericAlias(list, (_tag_checked(_WIRE[Query]),))}
+)
+_WIRE[AnswerBatch] = _mirror(
+    AnswerBatch, {list[Answer]: types.GenericAlias(list, (_tag_checked(_WIRE[Answer]),))}
+)
 if set(_WIRE) != set(MESSAGE_TYPES):  # a new message class needs its mirror here
     raise RuntimeError(f"codec mirrors {sorted(c.__name__ for c in _WIRE)}, not MESSAGE_TYPES")
 _PUBLIC: Final[dict[type, type]] = {wire: cls for cls, wire in _WIRE.items()}
@@ -180,7 +197,17 @@ def _expected_classes(expected: type | tuple[type, ...]) -> tuple[type, ...]:
     return classes
 
 
-def decode(payload: bytes, expected: type | tuple[type, ...]) -> Message:
+@overload
+def decode(payload: bytes | bytearray | memoryview, expected: type[_M]) -> _M: ...
+@overload
+def decode(
+    payload: bytes | bytearray | memoryview, expected: tuple[type[_M], type[_M2]]
+) -> _M | _M2: ...
+@overload
+def decode(
+    payload: bytes | bytearray | memoryview, expected: tuple[type[Message], ...]
+) -> Message: ...
+def decode(payload: bytes | bytearray | memoryview, expected: type | tuple[type, ...]) -> Message:
     """Decode and validate one message of an expected kind.
 
     Args:
@@ -229,9 +256,9 @@ def _to_public(wire: Any, path: str) -> Any:
         if type(value) is _NotExpected:
             raise MalformedMessage(f"{path}.{name} must have kind 'demonstration'")
         kwargs[name] = _to_public(value, f"{path}.{name}")
-    name = _NESTED_LISTS.get(wire_type)
-    if name is not None:
-        kwargs[name] = _nested_list(kwargs[name], f"{path}.{name}")
+    list_name = _NESTED_LISTS.get(wire_type)
+    if list_name is not None:
+        kwargs[list_name] = _nested_list(kwargs[list_name], f"{path}.{list_name}")
     try:
         return cls(**kwargs)
     except ProtocolError as err:

@@ -164,9 +164,9 @@ def session_config(
     if listen_list:
         config["listen"] = {"endpoints": listen_list}
     usrpwd: dict[str, str] = {}
-    if user is not None:
+    if user is not None and password is not None:  # both or neither (checked above)
         usrpwd["user"] = user
-        usrpwd["password"] = password  # type: ignore[assignment]
+        usrpwd["password"] = password
     if users_file is not None:
         path = Path(users_file)
         if not path.is_file():

@@ -65,7 +65,7 @@ class ParsedKey(NamedTuple):
 def _chunk(name: str, value: object) -> str:
     if not is_identifier(value):
         raise InvalidKey(f"{name} must be a key chunk matching {IDENTIFIER_PATTERN}, got {value!r}")
-    return value  # type: ignore[return-value]
+    return value
 
 
 def _key(swarm: str, *chunks: str) -> str:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, TypeGuard
 
 import msgspec
 
@@ -89,7 +89,7 @@ _is_identifier = re.compile(IDENTIFIER_PATTERN).fullmatch
 _is_label = re.compile(LABEL_PATTERN).fullmatch
 
 
-def is_identifier(value: object) -> bool:
+def is_identifier(value: object) -> TypeGuard[str]:
     """Whether ``value`` is a str matching `IDENTIFIER_PATTERN`."""
     return isinstance(value, str) and _is_identifier(value) is not None
 
@@ -112,11 +112,21 @@ def _check_version(owner: str, v: object) -> None:
 
 
 def _check_finite(name: str, x: object) -> float:
-    if type(x) not in (float, int):
+    if type(x) is not float and type(x) is not int:  # exact types: no bool, no subclass
         raise MalformedMessage(f"{name} must be a float, got {type(x).__name__}")
-    if not math.isfinite(x):  # type: ignore[arg-type]
-        raise NonFiniteValue(f"{name} must be finite, got {x!r}")
-    return float(x)  # type: ignore[arg-type]
+    if not _finite(x):
+        got = "an integer too large for a float" if type(x) is int else repr(x)
+        raise NonFiniteValue(f"{name} must be finite, got {got}")
+    return float(x)
+
+
+def _finite(total: float) -> bool:
+    """``math.isfinite``, False for an int beyond the float range (only Python code can build
+    one: msgpack integers have at most 64 bits)."""
+    try:
+        return math.isfinite(total)
+    except OverflowError:
+        return False
 
 
 _MAX_COUNT = 2**63 - 1
@@ -144,11 +154,12 @@ def _check_vector(name: str, values: object) -> int:
     if type(values) is not list or not values:
         got = f"length {len(values)}" if type(values) is list else type(values).__name__
         raise MalformedMessage(f"{name} must be a non-empty list of floats, got {got}")
+    total: float
     try:
         total = sum(values)
-    except TypeError:
-        total = math.nan  # a non-number: located below
-    if not math.isfinite(total):  # NaN/inf propagate through the sum; overflow is rescanned
+    except (TypeError, OverflowError):
+        total = math.nan  # a non-number or a huge int: located below
+    if not _finite(total):  # NaN/inf propagate through the sum; overflow is rescanned
         for i, x in enumerate(values):
             _check_finite(f"{name}[{i}]", x)
     return len(values)
@@ -174,14 +185,14 @@ def _check_tracks(name: str, tracks: object) -> None:
         try:
             lengths_ok = set(map(len, robot)) == {3}
             total = sum(map(sum, robot)) if lengths_ok else math.nan
-        except TypeError:  # a row without a length or a non-number in a row: located below
+        except (TypeError, OverflowError):  # no length, a non-number, a huge int: located below
             lengths_ok, total = False, math.nan
         if not lengths_ok:
             for i, row in enumerate(robot):
                 if type(row) is not list or len(row) != 3:
                     got = f"length {len(row)}" if type(row) is list else type(row).__name__
                     raise MalformedMessage(f"{name}[{r}][{i}] must be [x, y, heading], got {got}")
-        if not math.isfinite(total):
+        if not _finite(total):
             for i, row in enumerate(robot):
                 for j, x in enumerate(row):
                     _check_finite(f"{name}[{r}][{i}][{j}]", x)
@@ -192,8 +203,8 @@ def _vector_ok(values: object) -> bool:
     if type(values) is not list or not values:
         return False
     try:
-        return -_INF < sum(values) < _INF  # type: ignore[call-overload]
-    except TypeError:
+        return _finite(sum(values))
+    except (TypeError, OverflowError):
         return False
 
 
@@ -210,9 +221,9 @@ def _tracks_ok(tracks: object) -> bool:
         elif len(robot) != n_rows:
             return False
         try:
-            if set(map(len, robot)) != {3} or not -_INF < sum(map(sum, robot)) < _INF:
+            if set(map(len, robot)) != {3} or not _finite(sum(map(sum, robot))):
                 return False
-        except TypeError:
+        except (TypeError, OverflowError):
             return False
     return True
 
@@ -231,21 +242,23 @@ class _Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=
     ``gc=False``: messages are not tracked by the cyclic garbage collector (fewer objects for
     its collections to visit). A frozen message cannot be part of a reference cycle unless one
     of its lists or maps is mutated to contain it, which the module docstring forbids.
+
+    Each subclass spells its options out (not as a ``**`` dict) so that type checkers see
+    ``frozen=True`` and ``kw_only=True``.
     """
 
     v: int = SCHEMA_VERSION
 
 
-_CONFIG: Final = {
-    "tag_field": "kind",
-    "frozen": True,
-    "forbid_unknown_fields": True,
-    "kw_only": True,
-    "gc": False,
-}
-
-
-class DemonstrationMsg(_Message, tag="demonstration", **_CONFIG):
+class DemonstrationMsg(
+    _Message,
+    tag="demonstration",
+    tag_field="kind",
+    frozen=True,
+    forbid_unknown_fields=True,
+    kw_only=True,
+    gc=False,
+):
     """One rollout on the wire (`protocol.demonstration.Demonstration` without the arrays).
 
     Attributes:
@@ -295,7 +308,15 @@ class DemonstrationMsg(_Message, tag="demonstration", **_CONFIG):
         return len(self.tracks[0]) - 1
 
 
-class Query(_Message, tag="query", **_CONFIG):
+class Query(
+    _Message,
+    tag="query",
+    tag_field="kind",
+    frozen=True,
+    forbid_unknown_fields=True,
+    kw_only=True,
+    gc=False,
+):
     """A robot asks one teacher to compare two of its demonstrations.
 
     Attributes:
@@ -366,7 +387,15 @@ class Query(_Message, tag="query", **_CONFIG):
             )
 
 
-class Answer(_Message, tag="answer", **_CONFIG):
+class Answer(
+    _Message,
+    tag="answer",
+    tag_field="kind",
+    frozen=True,
+    forbid_unknown_fields=True,
+    kw_only=True,
+    gc=False,
+):
     """A teacher's verdict on one query.
 
     Attributes:
@@ -408,7 +437,15 @@ class Answer(_Message, tag="answer", **_CONFIG):
         _check_finite("Answer.answered_at", self.answered_at)
 
 
-class Gossip(_Message, tag="gossip", **_CONFIG):
+class Gossip(
+    _Message,
+    tag="gossip",
+    tag_field="kind",
+    frozen=True,
+    forbid_unknown_fields=True,
+    kw_only=True,
+    gc=False,
+):
     """One ordering constraint a robot learned, shared with the other robots.
 
     Attributes:
@@ -450,7 +487,15 @@ class Gossip(_Message, tag="gossip", **_CONFIG):
             check_identifier("Gossip.query_id", self.query_id)
 
 
-class Status(_Message, tag="status", **_CONFIG):
+class Status(
+    _Message,
+    tag="status",
+    tag_field="kind",
+    frozen=True,
+    forbid_unknown_fields=True,
+    kw_only=True,
+    gc=False,
+):
     """A robot's progress report, the reply of its ``status`` queryable.
 
     Attributes:
@@ -504,7 +549,9 @@ class Status(_Message, tag="status", **_CONFIG):
         _check_float_map("Status.extra", self.extra, _check_label)
 
 
-def _check_batch(owner: str, items: object, cls: type, robot: str, teacher: str) -> None:
+def _check_batch(
+    owner: str, items: object, cls: type[Query] | type[Answer], robot: str, teacher: str
+) -> None:
     """Check a batch's list: 1 to `MAX_BATCH` ``cls`` messages between ``robot`` and
     ``teacher`` with distinct ``query_id`` s."""
     name = f"{owner}.{'queries' if cls is Query else 'answers'}"
@@ -529,7 +576,15 @@ def _check_batch(owner: str, items: object, cls: type, robot: str, teacher: str)
         seen.add(item.query_id)
 
 
-class QueryBatch(_Message, tag="query_batch", **_CONFIG):
+class QueryBatch(
+    _Message,
+    tag="query_batch",
+    tag_field="kind",
+    frozen=True,
+    forbid_unknown_fields=True,
+    kw_only=True,
+    gc=False,
+):
     """Several queries of one robot to one teacher in one sample (batch extension).
 
     Put under ``query/<teacher>/<robot>`` like a `Query`; the teacher answers with one
@@ -552,7 +607,15 @@ class QueryBatch(_Message, tag="query_batch", **_CONFIG):
         _check_batch("QueryBatch", self.queries, Query, self.robot, self.teacher)
 
 
-class AnswerBatch(_Message, tag="answer_batch", **_CONFIG):
+class AnswerBatch(
+    _Message,
+    tag="answer_batch",
+    tag_field="kind",
+    frozen=True,
+    forbid_unknown_fields=True,
+    kw_only=True,
+    gc=False,
+):
     """A teacher's answers to several queries of one robot in one sample (batch extension).
 
     Put under ``answer/<robot>/<teacher>`` like an `Answer`; the robot applies the acceptance

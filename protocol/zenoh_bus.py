@@ -148,7 +148,7 @@ class ZenohBus(Bus):
             payload=data if data else None,
             timeout=timeout,
             target=zenoh.QueryTarget.ALL,
-            consolidation=zenoh.QueryConsolidation(zenoh.ConsolidationMode.NONE),
+            consolidation=zenoh.ConsolidationMode.NONE,  # every reply, even two on one key
         )
         out = []
         for reply in replies:  # ends when every queryable has finalized, or at the timeout

@@ -17,7 +17,7 @@ import numbers
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -182,7 +182,10 @@ class Scenario(abc.ABC):
                 f"{sorted(known)}"
             )
         hints = _field_types(type(self))
-        checked = {k: _typed_option(self.name, k, v, hints.get(k)) for k, v in overrides.items()}
+        # each value now has its field's type, which mypy cannot follow through _typed_option
+        checked: dict[str, Any] = {
+            k: _typed_option(self.name, k, v, hints.get(k)) for k, v in overrides.items()
+        }
         return dataclasses.replace(self, **checked)
 
     @property
@@ -320,16 +323,15 @@ def _start_lattice(
     key. Dict reads and writes are atomic under the GIL: threads racing on one key both compute
     the same lattice and one copy stays.
     """
-    region = tuple(float(v) for v in region)
+    x0, y0, x1, y1 = box = tuple(float(v) for v in region)
     radius = float(radius)
     walls = np.asarray(walls, dtype=np.float64)
     static_robots = _as_points(static_robots)
     obstacles = _as_points(obstacles)
-    key = (region, radius, _array_key(walls), _array_key(static_robots), _array_key(obstacles))
+    key = (box, radius, _array_key(walls), _array_key(static_robots), _array_key(obstacles))
     grid = _LATTICES.get(key)
     if grid is not None:
         return grid
-    x0, y0, x1, y1 = region
     spacing = 2.6 * radius
     xs = np.arange(x0 + 1.3 * radius, x1 - 1.3 * radius + 1e-12, spacing)
     ys = np.arange(y0 + 1.3 * radius, y1 - 1.3 * radius + 1e-12, spacing)

@@ -17,12 +17,12 @@ def check_number(name: str, value: object, *, low: float = 0.0, strict: bool = T
     Raises:
         ValueError: not a number (booleans and strings included), not finite, or out of range.
     """
-    ok = (
-        isinstance(value, int | float | np.integer | np.floating)
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-    )
-    if not ok or not (value > low if strict else value >= low):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float | np.integer | np.floating)
+        or not math.isfinite(value)
+        or not (value > low if strict else value >= low)
+    ):
         raise ValueError(
             f"{name} must be a finite number {'>' if strict else '>='} {low:g}, got {value!r}"
         )

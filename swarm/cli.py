@@ -90,7 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
     for module in _COMMAND_MODULES:
         importlib.import_module(module).register(sub)
     for command in sub.choices.values():
-        command.formatter_class = with_defaults(command.formatter_class)
+        # a HelpFormatter subclass, unless a parser was given another formatter factory
+        formatter = command.formatter_class
+        if isinstance(formatter, type) and issubclass(formatter, argparse.HelpFormatter):
+            command.formatter_class = with_defaults(formatter)
     return p
 
 
@@ -326,7 +329,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        plt.imsave(run / "frame.png", env.render())
+        frame = env.render()
+        assert frame is not None  # render_mode="rgb_array"
+        plt.imsave(run / "frame.png", frame)
         summary["run_dir"] = str(run)
     if args.json:
         print(json.dumps(summary))

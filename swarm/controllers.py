@@ -85,13 +85,14 @@ class Controller:
             w2 = theta[(k + 1) * h :].reshape(h + 1, 2)
             z = np.tanh(obs @ w1[:k] + w1[k])
             return np.tanh(z @ w2[:h] + w2[h])
+        # one parameter vector per robot: the same layers with a leading robot axis
         if not h:
-            w = theta.reshape(n, k + 1, 2)
-            return np.tanh(np.einsum("nk,nko->no", obs, w[:, :k]) + w[:, k])
-        w1 = theta[:, : (k + 1) * h].reshape(n, k + 1, h)
-        w2 = theta[:, (k + 1) * h :].reshape(n, h + 1, 2)
-        z = np.tanh(np.einsum("nk,nkh->nh", obs, w1[:, :k]) + w1[:, k])
-        return np.tanh(np.einsum("nh,nho->no", z, w2[:, :h]) + w2[:, h])
+            ws = theta.reshape(n, k + 1, 2)
+            return np.tanh(np.einsum("nk,nko->no", obs, ws[:, :k]) + ws[:, k])
+        w1s = theta[:, : (k + 1) * h].reshape(n, k + 1, h)
+        w2s = theta[:, (k + 1) * h :].reshape(n, h + 1, 2)
+        z = np.tanh(np.einsum("nk,nkh->nh", obs, w1s[:, :k]) + w1s[:, k])
+        return np.tanh(np.einsum("nh,nho->no", z, w2s[:, :h]) + w2s[:, h])
 
     def act(
         self, obs: np.ndarray, theta: np.ndarray, rng: np.random.Generator | None = None

@@ -121,12 +121,13 @@ def _fit_vectors(scenario: Scenario, seed: int, rollouts: int, max_vectors: int)
     thetas = np.stack([controller.init(rng, scale=2.0) for _ in range(rollouts)])
     runner = Rollouts(scenario, controller, codebook=None)
     demos = runner.run(thetas, seed=seed)
-    v = np.concatenate(
-        [
+    parts = []
+    for d in demos:
+        assert d.sensors is not None and d.actions is not None  # Rollouts records logs by default
+        parts.append(
             np.concatenate([d.sensors, d.actions], axis=2).reshape(-1, d.sensors.shape[2] + 2)
-            for d in demos
-        ]
-    )
+        )
+    v = np.concatenate(parts)
     if len(v) > max_vectors:
         v = v[rng.choice(len(v), size=max_vectors, replace=False)]
     return v

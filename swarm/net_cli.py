@@ -462,9 +462,10 @@ def _cmd_router(args: argparse.Namespace) -> int:
             )
     elif args.teacher_ids or args.robot_ids or args.observer_ids:
         raise ValueError("--teacher-ids/--robot-ids/--observer-ids need --users FILE")
-    config = session_config(mode="router", listen=args.listen, users_file=args.users, acl=acl)
-    if args.zenoh_config is not None:
-        config = merged_zenoh_config(args.zenoh_config, config)
+    settings = session_config(mode="router", listen=args.listen, users_file=args.users, acl=acl)
+    config = (
+        settings if args.zenoh_config is None else merged_zenoh_config(args.zenoh_config, settings)
+    )
     stop = _stop_on_signals()
     try:
         bus = ZenohBus(config)

@@ -234,11 +234,13 @@ def curves(
     per: dict[tuple, dict[int, dict[int, list[float]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
     )
-    for r in rows:
+    for i, r in enumerate(rows):
         if column not in r:
             continue
         key = tuple(r[b] for b in by)
-        per[key][int(r["query"])][int(r["seed"])].append(float(r[column]))
+        where = f"row {i}"
+        query, seed = _int(r["query"], "query", where), _int(r["seed"], "seed", where)
+        per[key][query][seed].append(_float(r[column], column, where))
     out = {}
     for key in sorted(per):
         qs = sorted(per[key])

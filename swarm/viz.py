@@ -59,7 +59,7 @@ import uuid
 from collections.abc import Mapping, Sequence
 from datetime import timedelta
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import pyarrow as pa
@@ -193,10 +193,17 @@ _ZONE_VISITED_U32 = _pack(np.array([_ZONE_VISITED], np.uint8))[0]
 _ZONE_OCCUPIED_U32 = _pack(np.array([_ZONE_OCCUPIED], np.uint8))[0]
 
 
+class _Columnar(Protocol):
+    """An archetype with a column constructor (``rr.Points2D``, ``rr.LineStrips2D``, ...)."""
+
+    @classmethod
+    def columns(cls, *args: Any, **kwargs: Any) -> rr.ComponentColumnList: ...
+
+
 class _Rows:
     """Rows of one entity waiting to be sent in one ``send_columns`` call."""
 
-    def __init__(self, archetype: type) -> None:
+    def __init__(self, archetype: type[_Columnar]) -> None:
         self.archetype = archetype
         self.steps: list[int] = []
         self.lengths: list[int] = []
@@ -208,7 +215,7 @@ class _Rows:
         for k, v in fields.items():
             self.fields.setdefault(k, []).append(v)
 
-    def columns(self):
+    def columns(self) -> rr.ComponentColumnList:
         data: dict[str, Any] = {}
         for k, parts in self.fields.items():
             if len(parts) != len(self.steps):
@@ -373,6 +380,7 @@ class Viz:
         bp = default_blueprint if default_blueprint is not None else blueprint()
         uri = None
         if mode == "save":
+            assert out is not None  # 'save' without a path was refused above
             rec.save(out, default_blueprint=bp)
         elif mode == "spawn":
             check_display()
@@ -399,18 +407,25 @@ class Viz:
         """Whether calls log anything (False in ``none`` mode and after :meth:`close`)."""
         return not self._closed
 
+    @property
+    def _rec(self) -> rr.RecordingStream:
+        """The recording, for code that runs only while :attr:`enabled` (so it is never None)."""
+        if self.recording is None:
+            raise RuntimeError("this Viz has no recording (mode 'none'); check .enabled first")
+        return self.recording
+
     def send_blueprint(self, bp: rrb.Blueprint) -> None:
         """Make ``bp`` the active and default layout."""
         with self._lock:
             if self.enabled:
-                self.recording.send_blueprint(bp, make_active=True, make_default=True)
+                self._rec.send_blueprint(bp, make_active=True, make_default=True)
 
     def flush(self) -> None:
         """Wait until everything logged so far has reached the sinks."""
         with self._lock:
             if self.enabled:
                 self._send_all()
-                self.recording.flush()
+                self._rec.flush()
 
     def close(self) -> None:
         """Flush and close the sinks (the ``.rrd`` file is complete afterwards). Idempotent."""
@@ -420,12 +435,12 @@ class Viz:
             self._send_all()
             self._closed = True
             try:
-                self.recording.flush()
+                self._rec.flush()
             except RuntimeError as exc:
                 # a live sink that never connected (the viewer did not start, the server had no
                 # client): the file sink, if any, is flushed all the same; nothing is lost there
                 print(f"rerun: the live view was not reached ({exc})", file=sys.stderr, flush=True)
-            self.recording.disconnect()
+            self._rec.disconnect()
 
     def __enter__(self) -> Viz:
         return self
@@ -435,7 +450,7 @@ class Viz:
 
     # --- helpers ----------------------------------------------------------------------------------
     def _time(self, **timelines: int | None) -> None:
-        rec = self.recording
+        rec = self._rec
         rec.reset_time()
         for name, value in timelines.items():
             if value is not None:
@@ -445,7 +460,7 @@ class Viz:
         if root not in self._roots:
             self._roots.add(root)
             if self.flip_y:
-                self.recording.log(root, _FLIP, static=True)
+                self._rec.log(root, _FLIP, static=True)
 
     def _series_style(self, path: str, name: str, color: Any | None = None) -> None:
         if path not in self._series:
@@ -455,7 +470,7 @@ class Viz:
                 if color is None
                 else rr.SeriesLines(names=[name], colors=[color])
             )
-            self.recording.log(path, style, static=True)
+            self._rec.log(path, style, static=True)
 
     # --- the arena --------------------------------------------------------------------------------
     def log_arena(
@@ -480,7 +495,7 @@ class Viz:
         with self._lock:
             if not self.enabled:
                 return
-            rec = self.recording
+            rec = self._rec
             self._root(root)
             base = f"{root}/arena" if copy == 0 else f"{root}/arena_copy{copy}"
             walls = scenario.walls().reshape(-1, 2, 2) + off
@@ -490,7 +505,9 @@ class Viz:
                 static=True,
             )
 
-            def boxes(rects: np.ndarray, color, labels=None) -> rr.Boxes2D:
+            def boxes(
+                rects: np.ndarray, color: tuple[int, int, int], labels: list[str] | None = None
+            ) -> rr.Boxes2D:
                 rects = np.asarray(rects, dtype=np.float64).reshape(-1, 4)
                 return rr.Boxes2D(
                     mins=rects[:, :2] + off,
@@ -594,9 +611,9 @@ class Viz:
             ang = np.asarray(ir_angles, dtype=np.float64)
             if ang.shape != (ir.shape[1],):
                 raise ValueError(f"ir_angles must have shape {(ir.shape[1],)}, got {ang.shape}")
-            ir_range = _finite("ir_range", ir_range)
-            if ir_range <= 0:
-                raise ValueError(f"ir_range must be > 0 metres, got {ir_range}")
+            reach = _finite("ir_range", ir_range)
+            if reach <= 0:
+                raise ValueError(f"ir_range must be > 0 metres, got {reach}")
         with self._lock:
             if not self.enabled:
                 return
@@ -609,16 +626,16 @@ class Viz:
             if ir is not None:
                 th = h[:, None] + ang[None, :]
                 cos, sin = np.cos(th), np.sin(th)  # (n, k)
-                far = ROBOT_RADIUS + (1.0 - ir) * ir_range  # hit point, from the centre
+                far = ROBOT_RADIUS + (1.0 - ir) * reach  # hit point, from the centre
                 segs = np.empty((n, len(ang), 2, 2), dtype=np.float32)  # ray, start/end, xy
                 segs[:, :, 0, 0] = p[:, :1] + ROBOT_RADIUS * cos
                 segs[:, :, 0, 1] = p[:, 1:] + ROBOT_RADIUS * sin
                 segs[:, :, 1, 0] = p[:, :1] + far * cos
                 segs[:, :, 1, 1] = p[:, 1:] + far * sin
-                segs = segs.reshape(-1, 2, 2)
+                rays = segs.reshape(-1, 2, 2)
                 ray_col = np.where(ir.reshape(-1) > 0, _IR_HIT_U32, _IR_CLEAR_U32)
                 self._row(
-                    "world/robots/ir", rr.LineStrips2D, step, len(segs), strips=segs, colors=ray_col
+                    "world/robots/ir", rr.LineStrips2D, step, len(rays), strips=rays, colors=ray_col
                 )
             if trails:
                 prev = self._prev_positions
@@ -660,7 +677,7 @@ class Viz:
         if self._statics_done:
             return
         self._statics_done = True
-        rec = self.recording
+        rec = self._rec
         rec.log("world/robots", rr.Points2D.from_fields(radii=ROBOT_RADIUS), static=True)
         rec.log(
             "world/robots/heading",
@@ -670,7 +687,9 @@ class Viz:
         rec.log("world/robots/ir", rr.LineStrips2D.from_fields(radii=0.0015), static=True)
         rec.log("world/robots/trails", rr.LineStrips2D.from_fields(radii=0.002), static=True)
 
-    def _row(self, path: str, archetype: type, step: int, length: int, **fields: Any) -> None:
+    def _row(
+        self, path: str, archetype: type[_Columnar], step: int, length: int, **fields: Any
+    ) -> None:
         """Buffer one row of ``path``; send the buffer when it holds ``batch_rows`` rows."""
         buf = self._pending.get(path)
         if buf is None:
@@ -682,7 +701,7 @@ class Viz:
     def _send(self, path: str) -> None:
         buf = self._pending.pop(path, None)
         if buf is not None and buf.steps:
-            self.recording.send_columns(
+            self._rec.send_columns(
                 path, indexes=[rr.TimeColumn("step", sequence=buf.steps)], columns=buf.columns()
             )
 
@@ -731,7 +750,7 @@ class Viz:
                     continue
                 path = f"learning/{key}/{r}"
                 self._series_style(path, r, color)
-                self.recording.log(path, rr.Scalars(v))
+                self._rec.log(path, rr.Scalars(v))
 
     def log_teacher(
         self,
@@ -761,7 +780,7 @@ class Viz:
         with self._lock:
             if not self.enabled:
                 return
-            rec = self.recording
+            rec = self._rec
             self._ensure_teacher(t)
             self._time(query=q, step=self._step)
             self._query = q
@@ -826,7 +845,7 @@ class Viz:
                 text = f"{qtext}{r} <- {t}: {verdict if verdict is not None else 'closed'}"
                 level = "WARN" if verdict in (None, "skip") else "INFO"
             self._time(step=self._step, query=self._query)
-            self.recording.log("log/queries", rr.TextLog(text, level=level))
+            self._rec.log("log/queries", rr.TextLog(text, level=level))
 
     def log_event(self, text: str, level: str = "INFO") -> None:
         """A line in ``log/queries`` at the last logged step and query."""
@@ -834,7 +853,7 @@ class Viz:
             if not self.enabled:
                 return
             self._time(step=self._step, query=self._query)
-            self.recording.log("log/queries", rr.TextLog(str(text), level=level))
+            self._rec.log("log/queries", rr.TextLog(str(text), level=level))
 
     def _robot_index(self, r: str) -> int | None:
         m = _ROBOT_NAME.match(r)
@@ -860,7 +879,7 @@ class Viz:
         self._root("world")
         xy = self._teacher_xy()
         colors = _PALETTE[(np.arange(len(xy)) + 3) % len(_PALETTE)]
-        self.recording.log(
+        self._rec.log(
             "world/teachers",
             rr.Points2D(
                 xy, radii=2 * ROBOT_RADIUS, colors=colors, labels=self._teachers, show_labels=True
@@ -878,7 +897,7 @@ class Viz:
             segs.append([self._positions[i], txy[self._teachers.index(t)]])
         arr = np.asarray(segs, dtype=np.float64).reshape(-1, 2, 2)
         self._time(step=self._step, query=self._query)
-        self.recording.log("world/links", rr.LineStrips2D(_strips(arr), colors=_LINK, radii=0.003))
+        self._rec.log("world/links", rr.LineStrips2D(_strips(arr), colors=_LINK, radii=0.003))
 
     # --- the two demonstrations of a query --------------------------------------------------------
     def log_query_pair(
@@ -915,13 +934,13 @@ class Viz:
                 self.log_arena(scenario, root=root)
                 self._log_demo(root, side, demo, q)
             self._time(query=q, demo_step=0)
-            self.recording.log(
+            self._rec.log(
                 "log/queries",
                 rr.TextLog(f"query {q}: A = {demo_a.policy} vs B = {demo_b.policy}", level="INFO"),
             )
 
     def _log_demo(self, root: str, side: str, demo: Demonstration, q: int) -> None:
-        rec = self.recording
+        rec = self._rec
         tracks = demo.tracks
         n, rows, _ = tracks.shape
         col = robot_colors(n)

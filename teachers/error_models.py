@@ -157,10 +157,11 @@ def _probs(p_a: ArrayLike, p_b: ArrayLike, p_tie: ArrayLike, p_skip: ArrayLike) 
     arrays = np.broadcast_arrays(
         *(np.asarray(p, dtype=np.float64) for p in (p_a, p_b, p_tie, p_skip))
     )
-    return tuple(np.array(p) for p in arrays)  # type: ignore[return-value]
+    p_a, p_b, p_tie, p_skip = (np.array(p) for p in arrays)
+    return p_a, p_b, p_tie, p_skip
 
 
-def _delta_p(z: np.ndarray, delta: np.ndarray) -> np.ndarray:
+def _delta_p(z: np.ndarray, delta: ArrayLike) -> np.ndarray:
     """Seed 1's P_N(z; delta) elementwise; at delta = 0 the step function, 1/2 at z = 0."""
     z, delta = np.broadcast_arrays(z, delta)
     safe = np.where(delta > 0, delta, 1.0)
@@ -591,7 +592,8 @@ class BPref(ErrorModel):
             raise ValueError(f"steps must be a pair (steps_a, steps_b), got {len(steps)} items")
         da = self._discount("steps_a", a, steps[0])
         db = self._discount("steps_b", b, steps[1])
-        return np.broadcast_arrays(da, db, a)[:2]
+        da, db, _ = np.broadcast_arrays(da, db, a)
+        return da, db
 
     def prob(
         self, ja: ArrayLike, jb: ArrayLike, *, t: ArrayLike = 0, steps: Steps | None = None

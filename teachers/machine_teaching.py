@@ -82,15 +82,14 @@ def _check_constraints(c: np.ndarray, name: str = "constraints") -> np.ndarray:
 
 
 def _check_tol(tol: object) -> float:
-    ok = (
+    if (
         isinstance(tol, int | float | np.integer | np.floating)
         and not isinstance(tol, bool)
         and math.isfinite(tol)
         and tol > 0
-    )
-    if not ok:
-        raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
-    return float(tol)
+    ):
+        return float(tol)
+    raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
 
 
 def _check_int(name: str, value: object, minimum: int) -> int:
@@ -137,7 +136,7 @@ def unique_rows(rows: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     for f in range(arr.shape[1]):
         close &= np.abs(arr[:, None, f] - arr[None, :, f]) <= tol
     earlier = np.tril(close, k=-1)  # [i, j]: j < i and row j is within tol of row i
-    keep = ~earlier.any(axis=1)
+    keep = ~np.asarray(earlier.any(axis=1))  # asarray: (n,) bool, for the type checker
     # a row with no close earlier row is kept; the others go when one of their close earlier rows
     # is kept, which the one-pass answer decides unless closeness chains (a ~ b ~ c, not a ~ c)
     if not (earlier[~keep] & keep).any(axis=1).all():
@@ -316,7 +315,7 @@ class ScotCover:
     @property
     def covered(self) -> np.ndarray:
         """``(m,)`` bool: the BEC rows the picks in ``order`` show."""
-        return self.covers[self.order].any(axis=0)
+        return np.asarray(self.covers[self.order].any(axis=0))  # (m,): an array, not a scalar
 
     @property
     def complete(self) -> bool:

@@ -280,13 +280,15 @@ class TeacherNode:
             try:
                 parsed = keys.parse(key)
             except ProtocolError as err:
-                return self._reject("?", f"bad key: {err}")
+                self._reject("?", f"bad key: {err}")
+                return None
             robot = parsed.fields.get("robot", "?")
             if parsed.kind != "query" or parsed.fields["teacher"] != self.teacher_id:
                 why = f"key {key!r} is not a query for teacher {self.teacher_id!r}"
             else:  # a query for this teacher under its own prefix would have matched above
                 why = f"query of swarm {parsed.fields['swarm']!r}"
-            return self._reject(robot, why)
+            self._reject(robot, why)
+            return None
         try:
             msg = decode(payload, (Query, QueryBatch))
             what = type(msg).__name__
@@ -297,8 +299,9 @@ class TeacherNode:
                     f"{what}.robot {msg.robot!r} disagrees with the key's {robot!r}"
                 )
         except ProtocolError as err:
-            return self._reject(robot, str(err))
-        if type(msg) is Query:
+            self._reject(robot, str(err))
+            return None
+        if isinstance(msg, Query):  # else a QueryBatch (decode returns exactly one of the two)
             return self._answer_one(msg, now)
         answers: list[Answer] = []
         try:
@@ -325,7 +328,8 @@ class TeacherNode:
             if now > q.sent_at + q.deadline_s:
                 raise ProtocolError(f"stale query {q.query_id!r}: its deadline has passed")
         except ProtocolError as err:
-            return self._reject(q.robot, str(err))
+            self._reject(q.robot, str(err))
+            return None
         self._remember(q.robot, q.query_id)
         verdict = self.judge(q)
         answered_at = self.clock()
@@ -373,7 +377,6 @@ class TeacherNode:
         self.rejected[robot] = self.rejected.get(robot, 0) + 1
         self.last_error = why
         self._log("teacher %s rejected a message: %s", self.teacher_id, why)
-        return None
 
 
 class RobotPresence:

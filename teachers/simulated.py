@@ -44,6 +44,17 @@ class SimulatedTeacher(Teacher):
         n_strict: queries whose two utilities differed.
     """
 
+    utility: Callable[[Demonstration], float]
+    model: ErrorModel
+    seed: int
+    step_utility: Callable[[Demonstration], np.ndarray] | None
+    n_queries: int
+    n_errors: int
+    n_ties: int
+    n_skips: int
+    n_strict: int
+    _rng: np.random.Generator
+
     def __init__(
         self,
         teacher_id: str,

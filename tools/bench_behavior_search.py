@@ -113,7 +113,9 @@ def run(args: Args) -> Report:
                 iterations=args.iterations,
                 batch_size=k,
                 estimator=est,
+                track_mse=True,
             )
+            assert res.mse is not None  # track_mse=True fills it
             running = np.concatenate([[np.nan], res.running_estimates])
             for j, c in enumerate(args.checkpoints):
                 ratios[seed, j] = res.mse[c] / mc_mse

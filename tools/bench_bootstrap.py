@@ -302,9 +302,9 @@ def run(args: Args) -> Report:
                 for b, v in _bounds(data, setting.target, setting.behavior, args, rng).items():
                     lbs[b].append(v)
             for b in BOUND_NAMES:
-                v = np.asarray(lbs[b])
+                lb = np.asarray(lbs[b])
                 report.rows.append(
-                    Row(name, b, n, float(np.median(v)), float(np.mean(v > info.true_value)))
+                    Row(name, b, n, float(np.median(lb)), float(np.mean(lb > info.true_value)))
                 )
     report.seconds = time.perf_counter() - start
     return report

@@ -66,7 +66,7 @@ from swarm.learners.problem import DESCRIPTORS
 from swarm.nodes.robot import FixedPairBrain, RobotHost, RobotNode
 from swarm.nodes.run import RunConfig, build_robots, build_teachers, free_endpoint
 from swarm.nodes.store import ArchiveStore
-from teachers.base import Teacher
+from teachers.base import Teacher, Verdict
 from teachers.node import TeacherPool
 
 __all__ = ["bench_gossip", "bench_latency", "bench_throughput", "main"]
@@ -86,7 +86,7 @@ class AlwaysA(Teacher):
     def __init__(self, teacher_id: str) -> None:
         self.teacher_id = teacher_id
 
-    def judge(self, a: Demonstration, b: Demonstration) -> str:
+    def judge(self, a: Demonstration, b: Demonstration) -> Verdict:
         return "a"
 
 
@@ -129,7 +129,12 @@ def teacher_process(
         gc.freeze()
     print("ready", flush=True)
     stop = threading.Event()
-    threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
+
+    def stop_at_eof() -> None:
+        sys.stdin.read()  # the parent closes our stdin to stop us
+        stop.set()
+
+    threading.Thread(target=stop_at_eof, daemon=True).start()
     try:
         pool.run(stop)
     finally:
@@ -229,7 +234,7 @@ def bench_latency(n: int = 500, answer_in_callback: bool = True) -> dict[str, An
     proc = _spawn(endpoint, 1, answer_in_callback=answer_in_callback)
     tmp = tempfile.TemporaryDirectory()
     store = ArchiveStore(Path(tmp.name) / "archive.sqlite")
-    host = None
+    host: RobotHost | None = None
     rpong = None
     try:
         got = threading.Event()
@@ -262,6 +267,10 @@ def bench_latency(n: int = 500, answer_in_callback: bool = True) -> dict[str, An
                 rpong.recv()
                 raw_recv.append(time.perf_counter() - t0)
 
+        # through the nodes: one robot, one query open at a time
+        host = _host(router, 1, 1, store)
+        node = host.robots[0]
+
         def round_trips(k: int) -> None:
             # the first answer of a block waited through the ping-pong block before: dropped
             goal, first = len(rtt) + k, True
@@ -276,9 +285,6 @@ def bench_latency(n: int = 500, answer_in_callback: bool = True) -> dict[str, An
                     rtt.append(report.counted_at - sent[ev.query_id])
                     rtt_step.append(done - sent[ev.query_id])
 
-        # through the nodes: one robot, one query open at a time
-        host = _host(router, 1, 1, store)
-        node = host.robots[0]
         while not host.live:
             _absorb_alive(host)
         ping_pong(50)  # warm-up of every path, not counted

@@ -181,9 +181,9 @@ def run(args: Args) -> Report:
             lbs[("t", kind)].append(student_t_lower_bound(x, args.delta))
             lbs[("bca", kind)].append(bca_lower_bound(x, args.delta, rng, args.resamples))
     for (b, kind), values in lbs.items():
-        v = np.asarray(values)
+        lb = np.asarray(values)
         report.bounds.append(
-            BoundRow(b, kind, args.bound_n, float(np.mean(v <= true)), float(v.mean()))
+            BoundRow(b, kind, args.bound_n, float(np.mean(lb <= true)), float(lb.mean()))
         )
 
     for n in args.gate_ns:
@@ -241,10 +241,10 @@ def format_report(report: Report, args: Args) -> str:
         "| bound | n | better | equal | worse |",
         "| --- | --- | --- | --- | --- |",
     ]
-    for r in report.gate:
+    for g in report.gate:
         lines.append(
-            f"| {r.bound} | {r.n} | {r.deploy_better:.3f} | {r.deploy_equal:.3f} | "
-            f"{r.deploy_worse:.3f} |"
+            f"| {g.bound} | {g.n} | {g.deploy_better:.3f} | {g.deploy_equal:.3f} | "
+            f"{g.deploy_worse:.3f} |"
         )
     return "\n".join(lines)
 

@@ -57,6 +57,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -199,6 +200,14 @@ def expert_answers_to_goal(asked: list[str], goal_met: list[bool], expert: str) 
     return None
 
 
+class AnswerEffects(TypedDict):
+    """What a set of answers did (one cell of :func:`answer_effects`)."""
+
+    n: int
+    moved_best: int
+    shift: list[float]
+
+
 def answer_effects(
     asked: list[str],
     p_random: list[dict],
@@ -206,7 +215,7 @@ def answer_effects(
     mean_cos: list,
     teacher: str,
     threshold: float = 0.5,
-) -> dict:
+) -> dict[str, AnswerEffects]:
     """What ``teacher``'s answers did, split by whether it was judged random before each one.
 
     "Judged random" at answer ``i``: the learner's ``p_random`` of that teacher after answer
@@ -217,7 +226,9 @@ def answer_effects(
         (answers that changed the current best) and ``shift`` (``1 - cos`` of the posterior mean
         before/after each answer, the answers that have one).
     """
-    out = {k: {"n": 0, "moved_best": 0, "shift": []} for k in ("judged", "unjudged")}
+    out: dict[str, AnswerEffects] = {
+        k: {"n": 0, "moved_best": 0, "shift": []} for k in ("judged", "unjudged")
+    }
     for i, t in enumerate(asked):
         if t != teacher:
             continue
@@ -258,7 +269,11 @@ def learner_params(args: Args, arm: str) -> dict:
     if arm == "select":
         return {**v2, "min_answers": 2, "calibration": args.calibration}
     if arm in ("select-screen", "select-greedy"):
-        screen = {"min_answers": 2, "calibration": args.screen_calibration, "exclude_random": 0.5}
+        screen: dict[str, object] = {
+            "min_answers": 2,
+            "calibration": args.screen_calibration,
+            "exclude_random": 0.5,
+        }
         if arm == "select-greedy":
             screen["teacher_selection"] = "greedy"
         return {**v2, **screen}
@@ -504,12 +519,17 @@ def main(args: Args) -> list[dict]:
 
 def _field_docs() -> dict[str, str]:
     """The docstring under each field of :class:`Args` (the ``--help`` text)."""
-    tree = ast.parse(inspect.getsource(Args))
-    body = tree.body[0].body  # type: ignore[attr-defined]
+    cls = ast.parse(inspect.getsource(Args)).body[0]
+    assert isinstance(cls, ast.ClassDef)  # the source of a class is its class statement
     out = {}
-    for node, nxt in zip(body, body[1:], strict=False):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr):
-            out[node.target.id] = str(nxt.value.value)  # type: ignore[attr-defined]
+    for node, nxt in zip(cls.body, cls.body[1:], strict=False):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+        ):
+            out[node.target.id] = str(nxt.value.value)
     return out
 
 
@@ -536,8 +556,10 @@ def build_parser() -> argparse.ArgumentParser:
         flag = "--" + f.name.replace("_", "-")
         default = getattr(d, f.name)
         if isinstance(default, tuple):
-            kw = {"choices": ARMS} if f.name == "arms" else {}
-            p.add_argument(flag, nargs="+", default=list(default), help=docs[f.name], **kw)
+            choices = ARMS if f.name == "arms" else None
+            p.add_argument(
+                flag, nargs="+", default=list(default), help=docs[f.name], choices=choices
+            )
         else:
             kind = _TYPES.get(f.name, type(default))
             p.add_argument(flag, type=kind, default=default, help=docs[f.name])
@@ -546,7 +568,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _parse(argv: list[str] | None = None) -> Args:
     a = vars(build_parser().parse_args(argv))
-    return Args(**{k: tuple(v) if isinstance(v, list) else v for k, v in a.items()})
+    kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in a.items()}
+    return Args(**kwargs)
 
 
 if __name__ == "__main__":

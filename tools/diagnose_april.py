@@ -30,6 +30,8 @@ import inspect
 import json
 import numbers
 import os
+from collections.abc import Sequence
+from typing import Any
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -70,6 +72,12 @@ ARMS = ("april", "ppl", "oracle-acquisition")
 
 #: the keys ``--params`` may set: APRIL's hyperparameters
 HYPERPARAMETERS = tuple(n for n in inspect.signature(APRIL.__init__).parameters if n != "self")
+
+
+def _pair(bins: Sequence[int]) -> tuple[int, int]:
+    """``occupancy_bins`` as the tuple the descriptors take (a list from JSON is taken too)."""
+    nx, ny = bins
+    return nx, ny
 
 
 def rank_correlation(x: np.ndarray, y: np.ndarray) -> float:
@@ -164,7 +172,7 @@ def ceilings(
     sets: list[tuple[np.ndarray, np.ndarray]] = []
     for seed in seeds:
         pr = PolicySearchProblem(
-            sc, seed=seed, descriptor=descriptor, occupancy_bins=tuple(occupancy_bins)
+            sc, seed=seed, descriptor=descriptor, occupancy_bins=_pair(occupancy_bins)
         )
         for base in pr.random_thetas(rng, bases):
             cands = pr.evaluate(base + sigma * rng.standard_normal((group, pr.dim)))
@@ -234,7 +242,7 @@ class InstrumentedAPRIL(APRIL):
 
     name = "april-diagnosed"
 
-    def __init__(self, oracle_acquisition: bool = False, **params: object) -> None:
+    def __init__(self, oracle_acquisition: bool = False, **params: Any) -> None:
         super().__init__(**params)
         self.oracle_acquisition = oracle_acquisition
 
@@ -249,7 +257,7 @@ class InstrumentedAPRIL(APRIL):
         model = self._fit_model()
         sc = self.problem_.scenario
         rec = _Recorder(self.problem_)
-        j_best = float(sc.utility(self.best_.demo))
+        j_best = float(sc.utility(self._best().demo))
 
         def acquisition(phis: np.ndarray) -> np.ndarray:
             j = np.array([sc.utility(c.demo) for c in rec.last])
@@ -301,7 +309,7 @@ def diagnose_run(
         seed,
         stop_at_goal=True,
         descriptor=descriptor,
-        occupancy_bins=tuple(occupancy_bins),
+        occupancy_bins=_pair(occupancy_bins),
         occupancy_smooth=occupancy_smooth,
     )
     return {

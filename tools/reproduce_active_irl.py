@@ -477,10 +477,10 @@ def _print(report: Report, args: Args) -> None:
             f"{args.alpha}-VaR EVD | rank |"
         )
         print("| --- | --- | --- | --- | --- | --- |")
-        for r in report.road:
+        for pol in report.road:
             print(
-                f"| {r.name} | {r.feature_expectations} | {r.feature_distance:.3f} | "
-                f"{r.feature_rank} | {r.var_evd:.3f} | {r.var_rank} |"
+                f"| {pol.name} | {pol.feature_expectations} | {pol.feature_distance:.3f} | "
+                f"{pol.feature_rank} | {pol.var_evd:.3f} | {pol.var_rank} |"
             )
         print(
             f"\nroad: min-VaR candidate {report.road_minvar_var:.4f}, MAP policy "
@@ -494,11 +494,11 @@ def _print(report: Report, args: Args) -> None:
             "same policy |"
         )
         print("| --- " * 7 + "|")
-        for r in report.road_chains:
-            order = " < ".join(str(i + 1) for i in r.var_order)
+        for ch in report.road_chains:
+            order = " < ".join(str(i + 1) for i in ch.var_order)
             print(
-                f"| {r.chain} | {order} | {r.minvar_var:.4f} | {r.map_var:.4f} | "
-                f"{r.minvar_car:.3f} | {r.map_car:.3f} | {r.same_policy} |"
+                f"| {ch.chain} | {order} | {ch.minvar_var:.4f} | {ch.map_var:.4f} | "
+                f"{ch.minvar_car:.3f} | {ch.map_car:.3f} | {ch.same_policy} |"
             )
 
 

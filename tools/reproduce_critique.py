@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -190,9 +191,9 @@ def run(args: Args) -> Report:
     return report
 
 
-def _pad(rows: list[list[float]], n: int) -> np.ndarray:
+def _pad(rows: Sequence[Sequence[float]], n: int) -> np.ndarray:
     """Runs that ended early (the demo baseline ran out of states) keep their last value."""
-    return np.array([r + [r[-1]] * (n - len(r)) for r in rows], dtype=float)
+    return np.array([[*r, *[r[-1]] * (n - len(r))] for r in rows], dtype=float)
 
 
 def at_budget(values: list[float], labels: list[int], budget: int) -> float:
@@ -220,13 +221,14 @@ def summarize(report: Report, args: Args) -> None:
                 BudgetRow(strategy, b, float(np.median(evd)), float(np.median(wrong)), reached)
             )
     for strategy in args.strategies:
-        evd, wrong = _pad(report.evd[strategy], n), _pad(report.wrong[strategy], n)
+        evd_runs = _pad(report.evd[strategy], n)
+        wrong_runs = _pad(report.wrong[strategy], n)
         labels = _pad(report.labels[strategy], n)
         for r in range(n):
-            e = np.percentile(evd[:, r], [25, 50, 75])
-            w = np.percentile(wrong[:, r], [25, 50, 75])
+            e1, e2, e3 = (float(x) for x in np.percentile(evd_runs[:, r], [25, 50, 75]))
+            w1, w2, w3 = (float(x) for x in np.percentile(wrong_runs[:, r], [25, 50, 75]))
             report.curves.append(
-                CurveRow(strategy, r, *map(float, e), *map(float, w), float(labels[:, r].mean()))
+                CurveRow(strategy, r, e1, e2, e3, w1, w2, w3, float(labels[:, r].mean()))
             )
     if "info_gain" not in args.strategies or args.rounds == 0:
         return

@@ -146,11 +146,12 @@ def grid_run(
         goal_fraction: goal threshold on ``J(best) / J*``.
     """
     from swarm.learners.aeus import AEUS
-    from swarm.learners.ibps import IBPS, DeltaMixtureModel, UniformDeltaModel
+    from swarm.learners.ibps import IBPS, DeltaMixtureModel, ResponseModel, UniformDeltaModel
 
     gw, r_hat, big_r, j_star = _grid_setup()
     rng = np.random.default_rng([seed, 1])
     trng = np.random.default_rng([seed, 2])
+    teacher: ResponseModel
     if teacher_delta is None:
         teacher = UniformDeltaModel(m_e * big_r)
     else:
@@ -436,6 +437,7 @@ def main(args: Args) -> list[dict]:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    jobs: list[tuple]  # one experiment's job arguments (a different tuple per experiment)
     if args.exp == "gridworld":
         jobs = [
             (seed, m_e, f * m_e, args.iterations, args.particles, args.candidates)

@@ -207,13 +207,13 @@ def _print(report: Report, args: Args) -> None:
             "random (min) |"
         )
         print("| --- | --- | --- | --- | --- | --- |")
-        for r in report.teaching:
+        for t in report.teaching:
             print(
-                f"| {r.task} | {r.bec_rows} | {r.nonredundant} | {r.scot} | "
-                f"{r.random_mean:.1f} | {r.random_min} |"
+                f"| {t.task} | {t.bec_rows} | {t.nonredundant} | {t.scot} | "
+                f"{t.random_mean:.1f} | {t.random_min} |"
             )
-        scot_mean = np.mean([r.scot for r in report.teaching])
-        rand_mean = np.mean([r.random_mean for r in report.teaching])
+        scot_mean = np.mean([t.scot for t in report.teaching])
+        rand_mean = np.mean([t.random_mean for t in report.teaching])
         print(f"| mean | | | {scot_mean:.2f} | {rand_mean:.2f} | |")
 
 

@@ -396,6 +396,7 @@ class FeatureGrid:
                 a = int(np.argmax(pol[s]))
                 s = int(self.next_state[s, a])
             else:
+                assert rng is not None  # refused above unless the run is deterministic
                 a = int(rng.choice(self.n_actions, p=pol[s]))
                 s = int(rng.choice(self.n_states, p=self.transitions[s, a]))
             actions[t] = a

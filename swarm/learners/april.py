@@ -83,7 +83,7 @@ class APRIL(PreferenceLearner):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
 
     def _start(self) -> None:
-        self.model_ = None
+        self.model_: AEUS | None = None
 
     def _fit_model(self) -> AEUS:
         t0 = time.perf_counter()
@@ -91,7 +91,7 @@ class APRIL(PreferenceLearner):
         model = AEUS(C=self.C, normalize=self.normalize).fit(
             a.descriptors,
             a.constraints,
-            self.best_index_,
+            self._best_index(),
             weights=a.weights,
             ties=a.ties if a.n_ties else None,
             tie_weights=a.tie_weights if a.n_ties else None,
@@ -117,7 +117,7 @@ class APRIL(PreferenceLearner):
         descriptors of ``problem``'s rollouts (anything with ``evaluate(thetas)``)."""
         return self_train(
             problem,
-            self.best_,
+            self._best(),
             acquisition,
             self.rng_,
             sigma0=self.sigma0,
@@ -127,9 +127,10 @@ class APRIL(PreferenceLearner):
         )
 
     def estimated_utility(self, phi: np.ndarray) -> float:
-        if getattr(self, "model_", None) is None:
+        model: AEUS | None = getattr(self, "model_", None)
+        if model is None:
             return float("nan")
-        return float(self.model_.expected_utility(np.asarray(phi)[None])[0])
+        return float(model.expected_utility(np.asarray(phi)[None])[0])
 
 
 class PPL(APRIL):

@@ -107,13 +107,29 @@ class PreferenceLearner(abc.ABC):
         self.pending_ = None
         self.n_queries_ += 1
         ci = self.archive_.add_policy(challenger.theta, challenger.phi)
-        bi = self.best_index_
+        bi = self._best_index()
         self.archive_.add_verdict(ci, bi, verdict, teacher=teacher, weight=weight)
         if verdict == "a":
             self.best_, self.best_index_ = challenger, ci
         self.archive_.set_best(self.best_index_)
         self._told(verdict, challenger)
         return self
+
+    def _best(self) -> Candidate:
+        """The current best pi_t, for the hooks that run once there is one (``_challenger``)."""
+        if self.best_ is None:
+            raise RuntimeError(
+                f"{type(self).__name__} has no best policy yet: call next_query() first"
+            )
+        return self.best_
+
+    def _best_index(self) -> int:
+        """The archive index of the current best pi_t (see :meth:`_best`)."""
+        if self.best_index_ is None:
+            raise RuntimeError(
+                f"{type(self).__name__} has no best policy yet: call next_query() first"
+            )
+        return self.best_index_
 
     def _told(self, verdict: str, challenger: Candidate) -> None:  # noqa: B027  (optional hook)
         """Subclass hook after an answer is recorded."""

@@ -45,7 +45,7 @@ class ExpertOnly(PreferenceLearner):
         self.sigma_ = float(self.sigma0)
 
     def _challenger(self) -> Candidate:
-        theta = self.best_.theta + self.sigma_ * self.rng_.standard_normal(self.problem_.dim)
+        theta = self._best().theta + self.sigma_ * self.rng_.standard_normal(self.problem_.dim)
         return self.problem_.evaluate(theta[None])[0]
 
     def _told(self, verdict: str, challenger: Candidate) -> None:
@@ -93,8 +93,9 @@ class NoveltySearch(PreferenceLearner):
 
     def _challenger(self) -> Candidate:
         if not self.novel_thetas_:
-            self.novel_thetas_.append(self.best_.theta)
-            self.novel_phis_.append(self.best_.phi)
+            best = self._best()
+            self.novel_thetas_.append(best.theta)
+            self.novel_phis_.append(best.phi)
         parents = self.rng_.integers(0, len(self.novel_thetas_), size=self.popsize)
         thetas = np.stack([self.novel_thetas_[p] for p in parents])
         thetas = thetas + self.sigma * self.rng_.standard_normal(thetas.shape)

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable, Iterable
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
@@ -60,6 +60,8 @@ __all__ = [
 
 _VERDICTS = ("a", "b", "tie", "skip")
 _FLOOR = 1e-12
+#: a teacher id: any hashable (one estimator uses one kind, e.g. ``str``)
+TeacherT = TypeVar("TeacherT", bound=Hashable)
 
 
 def expected_piecewise_likelihood(z: Any, weights: Any, deltas: Any) -> np.ndarray:
@@ -151,8 +153,10 @@ def _cavity_weights(log_w: np.ndarray, p_a: np.ndarray, verdict: str, floor: flo
     return w / w.sum()
 
 
-class CompetenceEstimator:
+class CompetenceEstimator(Generic[TeacherT]):
     """Posterior over each teacher's delta (on a grid) and over "this teacher answers at random".
+
+    Generic in the type ``TeacherT`` of the teacher ids (any hashable; ``IBPSLearner`` uses ``str``).
 
     Hyperparameters (stored as given; validated on first use):
 
@@ -215,20 +219,20 @@ class CompetenceEstimator:
         with np.errstate(divide="ignore"):
             self.log_prior_ = np.log(np.concatenate([np.full(g, (1.0 - pr) / g), [pr]]))
         self.grid_ = grid
-        self.loglik_: dict[Hashable, np.ndarray] = {}
-        self.n_answers_: dict[Hashable, int] = {}
-        self.n_skips_: dict[Hashable, int] = {}
+        self.loglik_: dict[TeacherT, np.ndarray] = {}
+        self.n_answers_: dict[TeacherT, int] = {}
+        self.n_skips_: dict[TeacherT, int] = {}
         # Per teacher, in order: (diff (d,), verdict) for pairs, or (None, ll (G + 1,)) for evidence
         # given as utility samples, which cannot be re-evaluated under a new belief.
-        self.history_: dict[Hashable, list[tuple[np.ndarray | None, Any]]] = {}
+        self.history_: dict[TeacherT, list[tuple[np.ndarray | None, Any]]] = {}
 
     @property
-    def teachers_(self) -> list[Hashable]:
+    def teachers_(self) -> list[TeacherT]:
         """Teachers seen so far, in order of first observation."""
         self._setup()
         return list(self.loglik_)
 
-    def _entry(self, teacher: Hashable) -> np.ndarray:
+    def _entry(self, teacher: TeacherT) -> np.ndarray:
         if teacher not in self.loglik_:
             self.loglik_[teacher] = np.zeros(self.grid_.size + 1)
             self.n_answers_[teacher] = 0
@@ -239,8 +243,8 @@ class CompetenceEstimator:
     # ---------------------------------------------------------------- evidence
 
     def observe(
-        self, teacher: Hashable, belief: IBPS, phi_a: Any, phi_b: Any, verdict: str
-    ) -> CompetenceEstimator:
+        self, teacher: TeacherT, belief: IBPS, phi_a: Any, phi_b: Any, verdict: str
+    ) -> CompetenceEstimator[TeacherT]:
         """Record ``teacher``'s verdict on the pair ``(a, b)`` given the learner's current belief.
 
         Args:
@@ -267,8 +271,8 @@ class CompetenceEstimator:
         return self._record(teacher, ll, (diff, verdict))
 
     def observe_utilities(
-        self, teacher: Hashable, z: Any, weights: Any, verdict: str
-    ) -> CompetenceEstimator:
+        self, teacher: TeacherT, z: Any, weights: Any, verdict: str
+    ) -> CompetenceEstimator[TeacherT]:
         """Like :meth:`observe`, from weighted samples ``z_i`` of the utility gap ``J(a) - J(b)``.
 
         Args:
@@ -303,8 +307,8 @@ class CompetenceEstimator:
         return np.concatenate([ll, [math.log(0.5)]])
 
     def _record(
-        self, teacher: Hashable, ll: np.ndarray | None, record: tuple[np.ndarray | None, Any]
-    ) -> CompetenceEstimator:
+        self, teacher: TeacherT, ll: np.ndarray | None, record: tuple[np.ndarray | None, Any]
+    ) -> CompetenceEstimator[TeacherT]:
         entry = self._entry(teacher)
         if ll is None:
             self.n_skips_[teacher] += 1
@@ -314,7 +318,7 @@ class CompetenceEstimator:
         self.history_[teacher].append(record)
         return self
 
-    def refresh(self, belief: IBPS, leave_one_out: bool = False) -> CompetenceEstimator:
+    def refresh(self, belief: IBPS, leave_one_out: bool = False) -> CompetenceEstimator[TeacherT]:
         """Re-evaluate every recorded pair under the learner's *current* belief.
 
         Incremental evidence is computed with the belief at the time of each answer, and early
@@ -362,7 +366,8 @@ class CompetenceEstimator:
                     z = belief.particles_ @ diff
                     w = weights
                     if leave_one_out:
-                        w = _cavity_weights(log_w, models[teacher].prob(z), payload, floor)
+                        p_a = np.asarray(models[teacher].prob(z))  # z is (N,): an array back
+                        w = _cavity_weights(log_w, p_a, payload, floor)
                     ll = self._verdict_loglik(z, w, payload)
                 total = float(self.decay) * total + ll
             self.loglik_[teacher] = total
@@ -370,7 +375,7 @@ class CompetenceEstimator:
 
     # ---------------------------------------------------------------- posterior summaries
 
-    def hypothesis_posterior(self, teacher: Hashable) -> np.ndarray:
+    def hypothesis_posterior(self, teacher: TeacherT) -> np.ndarray:
         """``(G + 1,)`` posterior over the grid deltas and, last, the random hypothesis.
 
         An unseen teacher gets the prior.
@@ -382,7 +387,7 @@ class CompetenceEstimator:
         p = np.exp(lp)
         return p / p.sum()
 
-    def posterior(self, teacher: Hashable) -> tuple[np.ndarray, np.ndarray]:
+    def posterior(self, teacher: TeacherT) -> tuple[np.ndarray, np.ndarray]:
         """The delta posterior given that the teacher is not random.
 
         Returns:
@@ -393,22 +398,22 @@ class CompetenceEstimator:
         probs = p / total if total > 0.0 else np.full(p.size, 1.0 / p.size)
         return self.grid_.copy(), probs
 
-    def mean_delta(self, teacher: Hashable) -> float:
+    def mean_delta(self, teacher: TeacherT) -> float:
         """Posterior mean of delta given that the teacher is not random."""
         grid, probs = self.posterior(teacher)
         return float(probs @ grid)
 
-    def std_delta(self, teacher: Hashable) -> float:
+    def std_delta(self, teacher: TeacherT) -> float:
         """Posterior standard deviation of delta given that the teacher is not random."""
         grid, probs = self.posterior(teacher)
         mean = probs @ grid
         return float(math.sqrt(max(float(probs @ (grid - mean) ** 2), 0.0)))
 
-    def p_random(self, teacher: Hashable) -> float:
+    def p_random(self, teacher: TeacherT) -> float:
         """Posterior probability that the teacher answers independently of the utilities."""
         return float(self.hypothesis_posterior(teacher)[-1])
 
-    def competence(self, teacher: Hashable) -> float:
+    def competence(self, teacher: TeacherT) -> float:
         """Expected accuracy on a pair whose utility gap is uniform on ``[0, M_max]``.
 
         Under the piecewise model that accuracy is ``1 - delta / (4 M_max)`` (so in ``[3/4, 1]`` for
@@ -418,7 +423,7 @@ class CompetenceEstimator:
         pr = self.p_random(teacher)
         return 0.5 * pr + (1.0 - pr) * (1.0 - self.mean_delta(teacher) / (4.0 * float(self.M_max)))
 
-    def rank(self, teachers: Iterable[Hashable] | None = None) -> list[Hashable]:
+    def rank(self, teachers: Iterable[TeacherT] | None = None) -> list[TeacherT]:
         """Teachers sorted by :meth:`competence`, most competent first (stable for equal scores).
 
         Args:
@@ -429,13 +434,13 @@ class CompetenceEstimator:
 
     # ---------------------------------------------------------------- use of the estimate
 
-    def response_model(self, teacher: Hashable) -> DeltaMixtureModel:
+    def response_model(self, teacher: TeacherT) -> DeltaMixtureModel:
         """This teacher's answer model for :meth:`IBPS.update` (delta posterior + random mass)."""
         grid, probs = self.posterior(teacher)
         return DeltaMixtureModel(grid, probs, p_random=self.p_random(teacher))
 
     def expected_information(
-        self, teacher: Hashable, belief: IBPS, phi_a: Any, phi_b: Any
+        self, teacher: TeacherT, belief: IBPS, phi_a: Any, phi_b: Any
     ) -> np.ndarray:
         """Expected information gain about ``w`` from asking ``teacher`` about each pair, in nats.
 
@@ -455,13 +460,13 @@ class CompetenceEstimator:
         """
         _check_belief(belief)
         ua, ub = belief._pair_utilities(phi_a, phi_b)
-        f = self.response_model(teacher).prob(ua - ub)  # (N, k)
+        f = np.asarray(self.response_model(teacher).prob(ua - ub))  # (N, k)
         w = belief.weights_
         gain = _binary_entropy(w @ f) - w @ _binary_entropy(f)
         return np.maximum(gain, 0.0)
 
     def competence_information(
-        self, teacher: Hashable, belief: IBPS, phi_a: Any, phi_b: Any
+        self, teacher: TeacherT, belief: IBPS, phi_a: Any, phi_b: Any
     ) -> np.ndarray:
         """Expected information about ``teacher``'s error model from its answer, in nats.
 
@@ -496,8 +501,8 @@ class CompetenceEstimator:
         return out
 
     def select_teacher(
-        self, belief: IBPS, phi_a: Any, phi_b: Any, teachers: Iterable[Hashable] | None = None
-    ) -> Hashable:
+        self, belief: IBPS, phi_a: Any, phi_b: Any, teachers: Iterable[TeacherT] | None = None
+    ) -> TeacherT:
         """The teacher with the largest :meth:`expected_information` for one pair.
 
         Args:

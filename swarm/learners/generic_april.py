@@ -160,6 +160,7 @@ def run_april(
                         pick = item
                     break
         chosen = pick if pick is not None else fallback
+        assert chosen is not None  # generations >= 1 and popsize >= 2: fallback was set
         _, x, dx, ux = chosen
         params.append(np.asarray(x, dtype=np.float64))
         descs.append(dx)

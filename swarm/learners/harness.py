@@ -264,7 +264,7 @@ def learn(
         challenger, incumbent = lrn.next_query()
         verdict = sim.judge(challenger.demo, incumbent.demo)
         lrn.tell(verdict, teacher=sim.teacher_id)
-        best = lrn.best_.demo
+        best = lrn._best().demo
         res.verdicts.append(verdict)
         res.true_utility.append(float(sc.utility(best)))
         res.estimated_utility.append(lrn.estimated_utility(best.descriptor))

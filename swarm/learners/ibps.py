@@ -64,7 +64,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -319,7 +319,9 @@ class UniformDeltaModel(ResponseModel):
 
     @classmethod
     def batch_lower(cls, models: Sequence[ResponseModel], a: np.ndarray) -> np.ndarray:
-        ms = np.array([m.M for m in models], dtype=np.float64)  # type: ignore[attr-defined]
+        # models sharing this class's batch_key are all of this class
+        uniform = cast("Sequence[UniformDeltaModel]", models)
+        ms = np.array([m.M for m in uniform], dtype=np.float64)
         with np.errstate(over="ignore"):
             return _lower_tail_uniform(a / ms[None, :])
 
@@ -384,10 +386,12 @@ class DeltaMixtureModel(ResponseModel):
 
     @classmethod
     def batch_lower(cls, models: Sequence[ResponseModel], a: np.ndarray) -> np.ndarray:
-        grid = models[0].deltas  # type: ignore[attr-defined]
-        s0 = np.stack([m._s0 for m in models])  # type: ignore[attr-defined]  # (k, G + 1)
-        s1 = np.stack([m._s1 for m in models])  # type: ignore[attr-defined]
-        pr = np.array([m.p_random for m in models])  # type: ignore[attr-defined]
+        # models sharing this class's batch_key are all of this class, on one grid
+        mixtures = cast("Sequence[DeltaMixtureModel]", models)
+        grid = mixtures[0].deltas
+        s0 = np.stack([m._s0 for m in mixtures])  # (k, G + 1)
+        s1 = np.stack([m._s1 for m in mixtures])
+        pr = np.array([m.p_random for m in mixtures])
         k = np.searchsorted(grid, a, side="right")  # first grid index with delta > a
         cols = np.arange(len(models))[None, :]
         with np.errstate(invalid="ignore"):

@@ -270,7 +270,7 @@ class IBPSLearner(PreferenceLearner):
             prior_scale=1.0,
             random_state=seed,
         ).initialize(d=d)
-        self.competence_estimator_ = (
+        self.competence_estimator_: CompetenceEstimator[str] | None = (
             CompetenceEstimator(
                 M_max=float(self.M) * self.range_, p_random_prior=self.p_random_prior
             )
@@ -297,7 +297,7 @@ class IBPSLearner(PreferenceLearner):
 
     def _acquire(self, phis: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
-        best = self.best_.phi
+        best = self._best().phi
         if self.acquisition == "eus":
             s = self.posterior_.eus(phis, best)
         else:
@@ -320,7 +320,7 @@ class IBPSLearner(PreferenceLearner):
     def _challenger(self) -> Candidate:
         return self_train(
             self.problem_,
-            self.best_,
+            self._best(),
             self._acquire,
             self.rng_,
             sigma0=self.sigma0,
@@ -371,7 +371,7 @@ class IBPSLearner(PreferenceLearner):
                     gains[k] = 0.5 if self.teacher_selection == "accuracy" else 0.0
                     continue
                 model = DeltaMixtureModel([est.grid_[h]], [1.0])
-            f = model.prob(z)
+            f = np.asarray(model.prob(z))  # (N,): z is an array, so prob returns one
             if self.teacher_selection == "accuracy":
                 gains[k] = _pair_accuracy(z, w, f)
             else:
@@ -391,14 +391,16 @@ class IBPSLearner(PreferenceLearner):
         pair = self.pending_
         before = self.best_index_
         super().tell(verdict, teacher, weight)  # validates the verdict and the pending query
-        challenger, incumbent = pair  # type: ignore[misc]
+        # super().tell() raised unless a query was pending, and a pending query has a best
+        assert pair is not None and before is not None
+        challenger, incumbent = pair
         ci = len(self.archive_) - 1  # the base class just added the challenger
         self._shown[ci] = challenger
-        self._shown[before] = incumbent  # type: ignore[index]
-        self._items.append((ci, before))  # type: ignore[arg-type]
+        self._shown[before] = incumbent
+        self._items.append((ci, before))
         self._item_teachers.append({str(teacher)})
         tid = str(teacher)
-        self._learn((ci, before), verdict, tid)  # type: ignore[arg-type]
+        self._learn((ci, before), verdict, tid)
         est = self.competence_estimator_
         if (
             self.incumbent == "trusted"

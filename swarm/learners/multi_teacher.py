@@ -90,7 +90,8 @@ class MultiLearnResult(LearnResult):
     asked: list[str] = field(default_factory=list)
     calibration: list[bool] = field(default_factory=list)
     per_teacher: dict = field(default_factory=dict)
-    competence: list[dict] = field(default_factory=list)
+    # one estimate per teacher after each answer, where LearnResult holds one float or None
+    competence: list[dict] = field(default_factory=list)  # type: ignore[assignment]
     p_random: list[dict] = field(default_factory=list)
     best_moved: list[bool] = field(default_factory=list)
     mean_cos: list[float | None] = field(default_factory=list)
@@ -216,7 +217,7 @@ def learn_multi(
         q = len(res.asked) + 1
         res.best_moved.append(lrn.best_index_ != best_before)
         res.mean_cos.append(_cosine(mean_before, _posterior_mean(lrn)))
-        best = lrn.best_.demo
+        best = lrn._best().demo
         res.asked.append(tid)
         res.calibration.append(is_calibration)
         res.verdicts.append(verdict)
@@ -237,6 +238,7 @@ def learn_multi(
         challenger, incumbent = lrn.next_query()
         q = len(res.asked) + 1
         if selection == "learner":
+            # checked callable above; not part of the PreferenceLearner contract
             tid = lrn.select_teacher(ids, challenger, incumbent)  # type: ignore[attr-defined]
             if tid not in sims:
                 raise ValueError(f"select_teacher returned {tid!r}, not one of {ids}")
@@ -250,6 +252,7 @@ def learn_multi(
             tid, a, b = request
             if tid not in sims:
                 raise ValueError(f"calibration_query returned {tid!r}, not one of {ids}")
+            # a learner with calibration_query has tell_calibration (IBPSLearner)
             done = answer(tid, a, b, lrn.tell_calibration, True)  # type: ignore[attr-defined]
     res.seconds = time.perf_counter() - t0
     res.rollout_seconds = problem.rollout_seconds

@@ -129,7 +129,10 @@ class PolicySearchProblem:
         if self.descriptor == "parametric":
             return self.dim
         occ = self.occupancy_bins[0] * self.occupancy_bins[1]
-        book = self.codebook.size if self.descriptor in CODEBOOK_DESCRIPTORS else 0
+        book = 0
+        if self.descriptor in CODEBOOK_DESCRIPTORS:
+            assert self.codebook is not None  # fitted in __post_init__ for these descriptors
+            book = self.codebook.size
         return book + (occ if self.descriptor in OCCUPANCY_DESCRIPTORS else 0)
 
     def _describe(self, theta: np.ndarray, demo: Demonstration) -> Demonstration:

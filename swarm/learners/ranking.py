@@ -420,6 +420,18 @@ class RankingSVM:
         n_features_in_: d.
     """
 
+    # Learned state, set by ``fit`` (declared here so the types are known before the first fit).
+    w_: NDArray[np.float64]
+    alpha_: NDArray[np.float64]
+    tie_alpha_: NDArray[np.float64]
+    slacks_: NDArray[np.float64]
+    tie_slacks_: NDArray[np.float64]
+    objective_: float
+    duality_gap_: float
+    n_iter_: int
+    n_features_in_: int
+    _problem_: _Problem
+
     def __init__(
         self,
         C: float = 1.0,

@@ -50,7 +50,7 @@ class RunObserver:
                 int(row["query"]),
             )
             c = _finite(row.get(f"competence:{teacher}"))
-            competence = None if c is None else {robot: c}
+            competence: dict[int | str, float] | None = None if c is None else {robot: c}
             v.log_teacher(
                 self._q,
                 teacher,

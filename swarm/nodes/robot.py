@@ -67,7 +67,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, cast, runtime_checkable
 
 import numpy as np
 
@@ -81,6 +81,7 @@ from protocol.messages import (
     AnswerBatch,
     DemonstrationMsg,
     Gossip,
+    GossipVerdict,
     Query,
     QueryBatch,
     Status,
@@ -90,6 +91,9 @@ from scenarios.base import Scenario
 from swarm.learners.base import PreferenceLearner
 from swarm.learners.problem import Candidate
 from swarm.nodes.store import ArchiveStore, StoredEvent, answer_event
+
+if TYPE_CHECKING:
+    from protocol.demonstration import Demonstration
 
 __all__ = [
     "FixedPairBrain",
@@ -111,6 +115,22 @@ UNKNOWN = "_unknown"
 def flip_verdict(verdict: str) -> str:
     """Wire verdict about (incumbent, challenger) <-> learner verdict about (challenger, incumbent)."""
     return _FLIP[verdict]
+
+
+def _stored_demo(payload: bytes, scenario_name: str) -> Demonstration:
+    """A demonstration from its stored msgpack ``DemonstrationMsg``."""
+    return msg_to_demo(decode(payload, DemonstrationMsg), scenario_name)
+
+
+@runtime_checkable
+class _CalibratingLearner(Protocol):
+    """The calibration hooks of a learner with calibration queries (`IBPSLearner`)."""
+
+    def tell_calibration(self, verdict: str, teacher: str) -> object: ...
+
+    def cancel_calibration(self) -> object: ...
+
+    def restore_calibration(self, teacher: str, phi_a: np.ndarray, phi_b: np.ndarray) -> object: ...
 
 
 @dataclass(eq=False, slots=True)
@@ -224,9 +244,12 @@ class LearnerBrain:
         """
         self._observe_agreement(pair.a_phi, pair.b_phi, verdict, teacher)
         if pair.calibration_teacher is not None:
+            learner = self._calibrating(
+                f"a calibration pair for {pair.calibration_teacher!r} was answered"
+            )
             if pair is self._calibration:
                 self._calibration = None
-            self.learner.tell_calibration(verdict, teacher)
+            learner.tell_calibration(verdict, teacher)
             return
         self.learner.tell(flip_verdict(verdict), teacher=teacher, weight=weight)
 
@@ -248,6 +271,13 @@ class LearnerBrain:
         self._calibration = pair
         return pair
 
+    def _calibrating(self, what: str) -> _CalibratingLearner:
+        """The learner, which must have the calibration hooks (``what`` needs them)."""
+        learner = self.learner
+        if not isinstance(learner, _CalibratingLearner):
+            raise ValueError(f"{what} but learner {self.name!r} has no calibration queries")
+        return learner
+
     @property
     def calibration_pending(self) -> bool:
         """A calibration pair was handed out and is neither answered nor cancelled."""
@@ -257,7 +287,7 @@ class LearnerBrain:
         """Drop an unanswered calibration pair (deadline passed, teacher gone, budget spent)."""
         if pair is self._calibration:
             self._calibration = None
-            self.learner.cancel_calibration()
+            self._calibrating("a calibration pair was handed out").cancel_calibration()
 
     def _observe_agreement(self, phi_a: Any, phi_b: Any, verdict: str, teacher: str) -> None:
         if verdict not in ("a", "b"):
@@ -305,21 +335,19 @@ class LearnerBrain:
         lrn = self.learner
         self._observe_agreement(ev.a_phi, ev.b_phi, ev.verdict, ev.teacher)
         if ev.calibration:  # a pair the learner already holds: nothing to rebuild
-            restore = getattr(lrn, "restore_calibration", None)
-            if restore is None:
-                raise ValueError(
-                    f"the archive holds a calibration answer ({ev.query_id!r}) but learner "
-                    f"{self.name!r} has no calibration queries"
-                )
-            restore(ev.teacher, ev.a_phi, ev.b_phi)
-            lrn.tell_calibration(ev.verdict, ev.teacher)
+            calibrating = self._calibrating(
+                f"the archive holds a calibration answer ({ev.query_id!r})"
+            )
+            calibrating.restore_calibration(ev.teacher, ev.a_phi, ev.b_phi)
+            calibrating.tell_calibration(ev.verdict, ev.teacher)
             return
-        a = Candidate(
-            ev.a_theta, msg_to_demo(decode(ev.a_demo, DemonstrationMsg), self.scenario_name)
-        )
-        b = Candidate(
-            ev.b_theta, msg_to_demo(decode(ev.b_demo, DemonstrationMsg), self.scenario_name)
-        )
+        if ev.a_theta is None or ev.b_theta is None or ev.a_demo is None or ev.b_demo is None:
+            raise ValueError(
+                f"stored answer {ev.query_id!r} of robot {ev.robot!r} has no controller weights "
+                "or demonstrations: a learner's robot stores both"
+            )
+        a = Candidate(ev.a_theta, _stored_demo(ev.a_demo, self.scenario_name))
+        b = Candidate(ev.b_theta, _stored_demo(ev.b_demo, self.scenario_name))
         if lrn.best_ is None:
             lrn.best_index_ = lrn.archive_.add_policy(a.theta, a.phi)
             lrn.best_ = a
@@ -581,7 +609,7 @@ class RobotNode:
         except ProtocolError as err:
             self.reject(teacher, str(err))
             return []
-        answers = (msg,) if type(msg) is Answer else msg.answers
+        answers: Sequence[Answer] = (msg,) if isinstance(msg, Answer) else msg.answers
         out = []
         for ans in answers:
             q = self.open.get(ans.query_id)
@@ -640,7 +668,7 @@ class RobotNode:
             scenario=self.brain.scenario_name,
             a=[float(x) for x in ev.a_phi],
             b=[float(x) for x in ev.b_phi],
-            verdict=ev.verdict,
+            verdict=cast(GossipVerdict, ev.verdict),  # an answer's verdict, not "skip"
             teacher=ev.teacher,
             competence=float(competence),
             query_id=ev.query_id,
@@ -650,8 +678,8 @@ class RobotNode:
         if self.truth is None or ev.a_demo is None or ev.b_demo is None:
             return
         counts = self._errors.setdefault(ev.teacher, [0, 0])
-        a = msg_to_demo(decode(ev.a_demo, DemonstrationMsg), self.brain.scenario_name)
-        b = msg_to_demo(decode(ev.b_demo, DemonstrationMsg), self.brain.scenario_name)
+        a = _stored_demo(ev.a_demo, self.brain.scenario_name)
+        b = _stored_demo(ev.b_demo, self.brain.scenario_name)
         ja, jb = self.truth.utility(a), self.truth.utility(b)
         counts[0] += (ev.verdict == "a" and jb > ja) or (ev.verdict == "b" and ja > jb)
         counts[1] += 1
@@ -771,7 +799,7 @@ class RobotNode:
         if pair is None:
             return None
         teacher = pair.calibration_teacher
-        if teacher not in live:  # the brain must choose among the live teachers
+        if teacher is None or teacher not in live:  # the brain must choose among the live ones
             self.brain.cancel_calibration(pair)
             return None
         q = self._open_query(pair, teacher, now)
@@ -858,13 +886,15 @@ class RobotNode:
             if pair.last_teacher is not None:  # a reassigned pair: another teacher if any
                 teacher = self.choose_teacher(pair, live, pair.last_teacher)
             else:
-                teacher = self.brain.select_teacher(live, pair)
-                if teacher not in live:
+                chosen = self.brain.select_teacher(live, pair)
+                if chosen is not None and chosen in live:
+                    teacher = chosen
+                else:
                     if default is None:
                         default = self._least_loaded(live)
                     teacher = default
             groups.setdefault(teacher, []).append(self._open_query(pair, teacher, now))
-        out = []
+        out: list[tuple[str, bytes]] = []
         for teacher, queries in groups.items():
             key = self._query_key(teacher)
             for i in range(0, len(queries), MAX_BATCH):
@@ -884,7 +914,7 @@ class RobotNode:
 
     def new_pairs(self) -> list[Pair]:
         """Pairs to ask now: up to the brain's window, without exceeding ``max_queries``."""
-        out = []
+        out: list[Pair] = []
         window = self.outstanding - self.calibration_open  # the calibration query is extra
         while (
             window + len(out) < self.brain.max_open

@@ -219,7 +219,7 @@ def build_robots(
     """
     sc = config.scenario_obj
     all_ids = config.ids
-    nodes = []
+    nodes: list[RobotNode] = []
     for rid in all_ids if ids is None else ids:
         index = all_ids.index(rid) if rid in all_ids else len(nodes)
         problem = PolicySearchProblem(

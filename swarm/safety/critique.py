@@ -481,7 +481,8 @@ class CritiqueBIRL(PolicyWalkBIRL):
             grid, lambda w, q, pi: log_lik(q), rng, n_samples, step, burn, thin, keep_q=True
         )
         self._store(grid, chain)
-        self.q_values_ = chain.q_values
+        assert chain.q_values is not None  # policy_walk keeps Q with keep_q=True
+        self.q_values_: np.ndarray = chain.q_values
         self.good_, self.bad_, self.demos_ = g, b, d
         return self
 
@@ -544,7 +545,9 @@ class SimulatedCritic:
         p = _check_pairs("pairs", pairs, self.grid.n_states, self.grid.n_actions)
         labels = self.optimal[p[:, 0], p[:, 1]].copy()
         if self.flip_prob > 0.0 and p.shape[0]:
-            flip = self.rng.random(p.shape[0]) < self.flip_prob  # type: ignore[union-attr]
+            if self.rng is None:  # __init__ refuses this; flip_prob was raised afterwards
+                raise RuntimeError(f"flip_prob is {self.flip_prob!r} but the critic has no rng")
+            flip = self.rng.random(int(p.shape[0])) < self.flip_prob
             labels ^= flip
             self.n_flipped += int(flip.sum())
         self.n_labels += p.shape[0]

@@ -249,6 +249,7 @@ def safe_improvement(
     elif select_data is None:
         raise ValueError("a search needs at least 2 trajectories (one to select, one to test)")
     else:
+        assert search is not None  # exactly one of candidate/search was checked above
         policy_raw = _select(select_data, search, n_safety, d, baseline, estimator, r_min)
     if data.behavior_policy is not None:
         n_s, n_a = data.behavior_policy.shape

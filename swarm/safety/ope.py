@@ -256,7 +256,10 @@ class Trajectories:
                 f"behavior_probs must be in (0, 1] (the probability of the action taken), got "
                 f"{float(pb[i, t])!r} at trajectory {i}, step {t}"
             )
-        arrays = {"states": st.astype(np.int64), "actions": ac.astype(np.int64)}
+        arrays: dict[str, np.ndarray] = {
+            "states": st.astype(np.int64),
+            "actions": ac.astype(np.int64),
+        }
         arrays |= {"rewards": r, "behavior_probs": pb}
         if self.behavior_policy is not None:
             s_max, a_max = int(st.max()), int(ac.max())
@@ -518,7 +521,9 @@ def max_importance_ratio(target: np.ndarray, behavior: np.ndarray) -> float:
     if pi_b.ndim != 2:
         raise ValueError(f"behavior must have shape (S, A), got {pi_b.shape}")
     pi_b = check_policy(pi_b, pi_b.shape[0], pi_b.shape[1], "behavior")
-    pi_e = check_policy(np.asarray(target, dtype=np.float64), *pi_b.shape, "target")
+    pi_e = check_policy(
+        np.asarray(target, dtype=np.float64), pi_b.shape[0], pi_b.shape[1], "target"
+    )
     check_support(pi_e, pi_b)
     mask = pi_e > 0.0
     return float(np.max(pi_e[mask] / pi_b[mask]))

@@ -1053,3 +1053,19 @@ def test_messages_are_not_tracked_by_the_garbage_collector():
     assert batch.queries == [q]
     for msg in (demo, q, batch, batch.queries[0], batch.queries[0].a):
         assert not gc.is_tracked(msg)
+
+
+# -- integers beyond the float range (only Python code builds them: msgpack ints have 64 bits) ---
+
+
+@pytest.mark.parametrize(
+    "build, where",
+    [
+        (lambda: msgspec.structs.replace(answer(), answered_at=10**400), "Answer.answered_at"),
+        (lambda: demo_msg(descriptor=[0.5, 10**400]), "DemonstrationMsg.descriptor[1]"),
+        (lambda: demo_msg(tracks=[[[0.0, 0.0, 0.0], [1.0, -(10**400), 0.0]]]), "tracks[0][1][1]"),
+    ],
+)
+def test_an_integer_too_large_for_a_float_is_a_non_finite_value(build: Any, where: str) -> None:
+    with pytest.raises(NonFiniteValue, match=re.escape(where) + ".*too large for a float"):
+        build()

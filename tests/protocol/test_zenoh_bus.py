@@ -188,6 +188,21 @@ def test_queryable_answers_get(clients: Callable[[], ZenohBus]) -> None:
 
 
 @pytest.mark.timeout(30)
+def test_query_returns_every_reply_on_one_key(clients: Callable[[], ZenohBus]) -> None:
+    # no consolidation: zenoh's default keeps one reply per key and would drop one of these
+    first, second, asker = clients(), clients(), clients()
+    key = keys.status(SWARM, "r1")
+    first.declare_queryable(key, lambda key, payload: b"first")
+    second.declare_queryable(key, lambda key, payload: b"second")
+    replies: list[tuple[str, bytes]] = []
+    for _ in range(100):  # until both queryables are routed
+        replies = sorted(asker.query(key, timeout_s=2.0))
+        if len(replies) == 2:
+            break
+    assert replies == [(key, b"first"), (key, b"second")]
+
+
+@pytest.mark.timeout(30)
 def test_raising_callback_is_counted_and_later_messages_arrive(
     clients: Callable[[], ZenohBus],
 ) -> None:

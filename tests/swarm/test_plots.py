@@ -105,6 +105,18 @@ def test_reads_the_harness_format_with_nan_strings(tmp_path):
     assert math.isnan(row["estimated_utility"]) and math.isnan(row["teacher_error_rate"])
 
 
+def test_curves_take_integral_numbers_and_name_the_row_of_a_bad_value():
+    # a query of 2.0 (e.g. from JSON) is query 2; values as text are read like the csv's cells
+    rows = [_row(0, 2.0, 1.0), dict(_row(1, 2, 3.0), true_utility="3.0")]
+    c = curves(rows, "true_utility")[("maze", "april", "oracle")]
+    assert c.query.tolist() == [2]
+    assert c.median.tolist() == [2.0]
+    with pytest.raises(ValueError, match=re.escape("row 1: column 'query' must be an integer")):
+        curves([_row(0, 1, 1.0), _row(1, 1.5, 1.0)], "true_utility")
+    with pytest.raises(ValueError, match=re.escape("row 0: column 'true_utility' must be a num")):
+        curves([dict(_row(0, 1, 1.0), true_utility="high")], "true_utility")
+
+
 def test_missing_columns_are_named(tmp_path):
     p = tmp_path / "metrics.csv"
     cols = [c for c in REQUIRED_COLUMNS if c not in ("seed", "goal_met")]

@@ -256,6 +256,17 @@ def test_resume_of_a_calibration_answer_into_a_learner_without_calibration_fails
         node.restore(events)
 
 
+def test_a_calibration_pair_told_to_a_learner_without_calibration_fails_clearly():
+    learner = make_learner("april", popsize=4, generations=1)
+    learner.start(PolicySearchProblem(SC, seed=0), np.random.default_rng(0))
+    brain = LearnerBrain(learner, "arena")
+    pair = brain.next_pair()
+    pair.calibration_teacher = "alice"
+    with pytest.raises(ValueError, match="for 'alice' was answered but learner 'april' has no"):
+        brain.tell(pair, "a", "alice")
+    assert len(learner.archive_.constraints) == 0  # nothing was recorded
+
+
 def test_an_archive_written_before_the_calibration_column_opens_and_reads(tmp_path):
     path = tmp_path / "old.sqlite"
     db = sqlite3.connect(path)

@@ -528,6 +528,22 @@ def test_resume_rebuilds_the_learner_from_the_archive(tmp_path):
     assert again.n_answers == 4 and again.done and again.answers == {"alice": 4}
 
 
+def test_resume_of_a_fixed_pair_archive_into_a_learner_robot_fails_clearly(tmp_path):
+    net = Net(tmp_path, [fixed_node(max_queries=1)])
+    try:
+        net.teacher("alice")
+        net.host.step(0)
+        ((_, q),) = net.queries
+        net.answer(q)
+        net.host.step(0)
+        events = net.store.events("r1")
+    finally:
+        net.close()
+    assert [(e.kind, e.a_theta, e.b_theta) for e in events] == [("answer", None, None)]
+    with pytest.raises(ValueError, match=f"stored answer {q.query_id!r} of robot 'r1' has no"):
+        april_node("r1").restore(events)
+
+
 PAYLOADS = st.one_of(
     st.binary(max_size=120),
     st.builds(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import fields
 
 import pytest
 
@@ -107,3 +108,17 @@ def test_bad_arguments_exit_2_naming_the_flag(argv, flag, capsys) -> None:
     assert e.value.code == 2
     assert f"argument {flag}" in capsys.readouterr().err
     assert bench._parse([]) == bench.Args()
+
+
+def test_help_is_each_fields_docstring_and_arms_are_checked(capsys) -> None:
+    docs = bench._field_docs()
+    assert list(docs) == [f.name for f in fields(bench.Args)]
+    assert docs["queries"] == "answer budget per run of the selection arms"
+    assert docs["out"] == "output directory for results.json and table.txt"
+    parsed = bench._parse(["--arms", "pair-rr", "best-only", "--teachers", "expert", "random"])
+    assert parsed.arms == ("pair-rr", "best-only")
+    assert parsed.teachers == ("expert", "random")
+    with pytest.raises(SystemExit) as e:
+        bench._parse(["--arms", "no-such-arm"])
+    assert e.value.code == 2
+    assert "argument --arms: invalid choice: 'no-such-arm'" in capsys.readouterr().err
