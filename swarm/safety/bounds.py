@@ -42,7 +42,7 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 from scipy.stats import t as student_t
 
-from swarm.safety._checks import check_delta, check_int
+from swarm.safety._checks import check_delta, check_int, check_rng
 
 __all__ = [
     "BOUNDS",
@@ -180,6 +180,7 @@ def bootstrap_means(x: np.ndarray, rng: np.random.Generator, n_resamples: int) -
     """``(n_resamples,)`` means of resamples of ``x`` drawn with replacement (chunked)."""
     arr = _check_samples(x)
     n_resamples = check_int("n_resamples", n_resamples, 1)
+    check_rng(rng)
     n = arr.size
     out = np.empty(n_resamples)
     step = max(1, _MAX_BATCH // n)

@@ -180,7 +180,8 @@ class TabularMDP:
         d0 = np.asarray(self.start, dtype=np.float64)
         if d0.shape != (s,):
             raise ValueError(f"start must have shape {(s,)}, got {d0.shape}")
-        if np.any(d0 < 0.0) or abs(d0.sum() - 1.0) > _ROW_ATOL:
+        # NaN fails every comparison: test "not a distribution" so that NaN cannot slip through
+        if not (np.all(np.isfinite(d0)) and np.all(d0 >= 0.0) and abs(d0.sum() - 1.0) <= _ROW_ATOL):
             raise ValueError(
                 f"start must be a distribution (>= 0, sum 1), got sum {float(d0.sum())!r}"
             )

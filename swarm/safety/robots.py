@@ -85,6 +85,7 @@ SWITCH_BASELINES = ("upper", "paired", "estimate")
 """Named baselines of :func:`safe_switch` (a float is also accepted)."""
 
 _MIN_EPISODES = {"thomas": 4, "t": 2}
+_REAL = (int, float, np.integer, np.floating)  # numbers a baseline or fraction may be (not bool)
 DEFAULT_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125, 0.015625)
 """Fractions of the way to the target that :func:`safe_step` tries by default."""
 
@@ -395,7 +396,7 @@ def safe_switch(
                 f"baseline must be one of {SWITCH_BASELINES} or a finite number, got {baseline!r}"
             )
         mode = baseline
-    elif isinstance(baseline, int | float) and not isinstance(baseline, bool):
+    elif isinstance(baseline, _REAL) and not isinstance(baseline, bool | np.bool_):
         if not math.isfinite(float(baseline)):
             raise ValueError(f"baseline must be finite, got {baseline!r}")
         mode = "fixed"
@@ -595,7 +596,7 @@ def safe_step(
     d = check_delta(delta)
     if bound not in SWITCH_BOUNDS:
         raise ValueError(f"bound must be one of {SWITCH_BOUNDS}, got {bound!r}")
-    if not isinstance(select_fraction, int | float) or isinstance(select_fraction, bool):
+    if not isinstance(select_fraction, _REAL) or isinstance(select_fraction, bool | np.bool_):
         raise ValueError(f"select_fraction must be a number in (0, 1), got {select_fraction!r}")
     if not 0.0 < float(select_fraction) < 1.0:
         raise ValueError(f"select_fraction must be in (0, 1), got {select_fraction!r}")
@@ -608,7 +609,7 @@ def safe_step(
             f"select_fraction={select_fraction!r} give {n_sel} and {n - n_sel}"
         )
     named = isinstance(baseline, str) and baseline in SWITCH_BASELINES
-    number = isinstance(baseline, int | float) and not isinstance(baseline, bool)
+    number = isinstance(baseline, _REAL) and not isinstance(baseline, bool | np.bool_)
     if not (named or (number and math.isfinite(float(baseline)))):
         raise ValueError(
             f"baseline must be one of {SWITCH_BASELINES} or a finite number, got {baseline!r}"

@@ -274,3 +274,14 @@ def test_lower_must_be_finite_and_numpy_integers_are_integers():
     a = bootstrap_means(x, np.random.default_rng(1), np.int64(50))
     b = bootstrap_means(x, np.random.default_rng(1), 50)
     np.testing.assert_array_equal(a, b)
+
+
+def test_bootstrap_refuses_a_seed_in_place_of_a_generator():
+    # an int seed used to fail deep inside with AttributeError: 'int' has no attribute 'integers'
+    x = np.array([0.0, 1.0, 3.0])
+    message = "rng must be a numpy.random.Generator (e.g. np.random.default_rng(0)), got int"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        bca_lower_bound(x, 0.05, 3)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=re.escape(message)):
+        bootstrap_means(x, 3, 10)  # type: ignore[arg-type]
+    assert bootstrap_means(x, np.random.default_rng(0), 10).shape == (10,)

@@ -364,3 +364,16 @@ def test_the_safety_entry_points_want_one_explicit_generator(grid):
                 call(bad)
     with pytest.raises(ValueError, match="data must be Trajectories, got list"):
         safe_improvement([1, 2], 0.0, 0.1, np.random.default_rng(0), candidate=target, bound="t")
+
+
+def test_a_start_distribution_with_nan_is_refused():
+    # NaN fails every comparison, so "sum off by more than the tolerance" let [nan, 1] through and
+    # every value computed from it was NaN
+    p = np.zeros((2, 1, 2))
+    p[:, :, 0] = 1.0
+    with pytest.raises(ValueError, match=re.escape("start must be a distribution (>= 0, sum 1)")):
+        TabularMDP(p, np.ones((2, 1)), np.array([np.nan, 1.0]), 0.9)
+    with pytest.raises(ValueError, match=re.escape("start must be a distribution (>= 0, sum 1)")):
+        TabularMDP(p, np.ones((2, 1)), np.array([-0.5, 1.5]), 0.9)
+    mdp = TabularMDP(p, np.ones((2, 1)), np.array([0.25, 0.75]), 0.9)
+    assert policy_value(mdp, np.zeros(2, dtype=int), 2) == pytest.approx(1.9)

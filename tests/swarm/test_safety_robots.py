@@ -201,6 +201,16 @@ def test_fixed_baseline(wander, forward):
     assert low.deploy and low.baseline == -5.0 and low.baseline_mode == "fixed"
     high = safe_switch(ep, better, forward, bound="t", baseline=float(forward.max()))
     assert not high.deploy
+    # numpy numbers are numbers: they used to be refused as "not a finite number"
+    for value in (np.int64(-5), np.float32(-5.0)):
+        d = safe_switch(ep, better, forward, bound="t", baseline=value)
+        assert d == low
+        step = safe_step(ep, better, forward, steps=(1.0,), bound="t", baseline=value)
+        assert step.switch.baseline == -5.0 and step.switch.baseline_mode == "fixed"
+    half = safe_step(ep, better, forward, steps=(1.0,), bound="t", select_fraction=np.float32(0.5))
+    assert half.n_select == 500
+    with pytest.raises(ValueError, match=re.escape("baseline must be one of")):
+        safe_switch(ep, better, forward, baseline=np.bool_(True))
 
 
 def test_bad_inputs_raise(maze, book, forward):
