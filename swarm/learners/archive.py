@@ -85,6 +85,18 @@ def _as_weight(weight: float, name: str) -> float:
     return w
 
 
+def _check_no_nul(text: str, name: str) -> None:
+    # numpy's str_ arrays (to_arrays) drop trailing NUL characters: "p\x00" would come back "p"
+    if "\x00" in text:
+        raise ValueError(f"{name} must not contain NUL characters, got {text!r}")
+
+
+def _check_teacher(teacher: object) -> None:
+    if not isinstance(teacher, str):
+        raise ValueError(f"teacher must be a str, got {teacher!r}")
+    _check_no_nul(teacher, "teacher")
+
+
 def _as_dim(value: int | None, name: str) -> int | None:
     if value is None:
         return None
@@ -168,6 +180,7 @@ class Archive:
             policy_id = str(index)
         if not isinstance(policy_id, str):
             raise ValueError(f"policy_id must be a str or None, got {policy_id!r}")
+        _check_no_nul(policy_id, "policy_id")
         if policy_id in self._index_of:
             raise ValueError(
                 f"policy_id must be unique, got {policy_id!r} already used by policy "
@@ -212,8 +225,7 @@ class Archive:
             raise ValueError(
                 f"a constraint needs two different policies, got winner == loser == {w_idx}"
             )
-        if not isinstance(teacher, str):
-            raise ValueError(f"teacher must be a str, got {teacher!r}")
+        _check_teacher(teacher)
         w = _as_weight(weight, "weight")
         self._pairs.append((w_idx, l_idx))
         self._weights.append(w)
@@ -232,8 +244,7 @@ class Archive:
         j_idx = self._check_index(j, "j")
         if i_idx == j_idx:
             raise ValueError(f"a tie needs two different policies, got i == j == {i_idx}")
-        if not isinstance(teacher, str):
-            raise ValueError(f"teacher must be a str, got {teacher!r}")
+        _check_teacher(teacher)
         w = _as_weight(weight, "weight")
         self._tie_pairs.append((i_idx, j_idx))
         self._tie_weights.append(w)
@@ -264,7 +275,11 @@ class Archive:
             self.add_constraint(j, i, teacher, weight, update_best=update_best)
         elif verdict == "tie":
             self.add_tie(i, j, teacher, weight)
-        elif verdict != "skip":
+        elif verdict == "skip":
+            # records nothing, but a skip about policies that are not stored is a caller's error
+            self._check_index(i, "i")
+            self._check_index(j, "j")
+        else:
             raise ValueError(f"verdict must be one of a, b, tie, skip, got {verdict!r}")
 
     def set_best(self, index: int | None) -> None:

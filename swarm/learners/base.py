@@ -15,7 +15,7 @@ import abc
 
 import numpy as np
 
-from swarm.learners.archive import Archive
+from swarm.learners.archive import Archive, _as_weight, _check_teacher
 from swarm.learners.problem import Candidate, PolicySearchProblem
 
 __all__ = ["PreferenceLearner", "VERDICTS", "check_descriptor_for"]
@@ -51,13 +51,13 @@ class PreferenceLearner(abc.ABC):
         descriptor = getattr(problem, "descriptor", None)
         if descriptor is not None:
             check_descriptor_for(self, descriptor)
+        self.check_params()  # before anything changes: a refused start keeps the previous state
         self.problem_ = problem
         self.rng_ = rng
         self.archive_ = Archive(theta_dim=problem.dim, descriptor_dim=problem.descriptor_dim)
         self.best_: Candidate | None = None
         self.best_index_: int | None = None
         self.pending_: tuple[Candidate, Candidate] | None = None
-        self.check_params()
         self.n_queries_ = 0
         self.model_seconds_ = 0.0
         self._start()
@@ -103,6 +103,9 @@ class PreferenceLearner(abc.ABC):
             raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
         if self.pending_ is None:
             raise ValueError("tell() without a pending query: call next_query() first")
+        # checked before anything changes: a refused answer leaves the query pending
+        _check_teacher(teacher)
+        _as_weight(weight, "weight")
         challenger, incumbent = self.pending_
         self.pending_ = None
         self.n_queries_ += 1

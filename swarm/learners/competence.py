@@ -50,7 +50,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from swarm.learners.ibps import IBPS, DeltaMixtureModel
+from swarm.learners.ibps import IBPS, DeltaMixtureModel, _vector
 
 __all__ = [
     "CompetenceEstimator",
@@ -261,14 +261,15 @@ class CompetenceEstimator(Generic[TeacherT]):
         if verdict not in _VERDICTS:
             raise ValueError(f"verdict must be one of {_VERDICTS}, got {verdict!r}")
         _check_belief(belief)
-        ua, ub = belief._pair_utilities(phi_a, phi_b)
-        if ua.shape[1] != 1:
-            raise ValueError(
-                f"observe takes one pair: phi_a and phi_b of shape (d,), got {ua.shape[1]}"
-            )
+        belief._require_state()
+        d = belief.n_features_in_
+        # one pair of (d,) vectors: a (1, d) row would be stored as a (1, d) difference, which
+        # refresh() cannot re-evaluate
+        a = _vector(phi_a, "phi_a", d)
+        b = _vector(phi_b, "phi_b", d)
+        ua, ub = belief._pair_utilities(a, b)
         ll = self._verdict_loglik((ua - ub)[:, 0], belief.weights_, verdict)
-        diff = np.asarray(phi_a, dtype=np.float64) - np.asarray(phi_b, dtype=np.float64)
-        return self._record(teacher, ll, (diff, verdict))
+        return self._record(teacher, ll, (a - b, verdict))
 
     def observe_utilities(
         self, teacher: TeacherT, z: Any, weights: Any, verdict: str

@@ -215,7 +215,7 @@ def learn(
         occupancy_bins: grid of the occupancy histogram (``PolicySearchProblem.occupancy_bins``).
         occupancy_smooth: its blur [cells] (``PolicySearchProblem.occupancy_smooth``).
     """
-    if not isinstance(queries, int) or queries < 1:
+    if isinstance(queries, bool) or not isinstance(queries, int) or queries < 1:
         raise ValueError(f"queries must be an integer >= 1, got {queries!r}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
         raise ValueError(f"seed must be an integer in [0, 2**63), got {seed!r}")

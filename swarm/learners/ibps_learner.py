@@ -78,7 +78,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from swarm.checks import check_number
+from swarm.checks import check_count, check_number
+from swarm.learners.archive import _check_teacher
 from swarm.learners.base import VERDICTS, PreferenceLearner
 from swarm.learners.competence import CompetenceEstimator
 from swarm.learners.ibps import IBPS, DeltaMixtureModel, ResponseModel
@@ -225,13 +226,16 @@ class IBPSLearner(PreferenceLearner):
     # ---------------------------------------------------------------- state
 
     def _check_params(self) -> None:
-        for name in ("popsize", "generations"):
-            v = getattr(self, name)
-            low = 2 if name == "popsize" else 1
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+        # numpy integers and floats accepted, booleans refused (as APRIL's checks do)
+        check_count("popsize", self.popsize, 2)
+        check_count("generations", self.generations, 1)
         check_number("sigma0", self.sigma0)
-        if not (isinstance(self.M, int | float) and math.isfinite(self.M) and self.M > 0):
+        M = self.M
+        if (
+            isinstance(M, bool)
+            or not isinstance(M, int | float | np.integer | np.floating)
+            or not (math.isfinite(M) and M > 0)
+        ):
             raise ValueError(f"M must be a finite number > 0, got {self.M!r}")
         if self.teacher_selection not in _SELECTIONS:
             raise ValueError(
@@ -243,9 +247,7 @@ class IBPSLearner(PreferenceLearner):
             )
         if self.incumbent not in _INCUMBENTS:
             raise ValueError(f"incumbent must be one of {_INCUMBENTS}, got {self.incumbent!r}")
-        m = self.min_answers
-        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
-            raise ValueError(f"min_answers must be an integer >= 0, got {m!r}")
+        check_count("min_answers", self.min_answers, 0)
         c = self.calibration
         if isinstance(c, bool) or not isinstance(c, int | float) or not (0.0 <= c < 1.0):
             raise ValueError(f"calibration must be a number in [0, 1), got {c!r}")
@@ -460,6 +462,7 @@ class IBPSLearner(PreferenceLearner):
         w = check_number("weight", weight)
         if w > 1.0:
             raise ValueError(f"weight must be in (0, 1], got {weight!r}")
+        _check_teacher(str(teacher))  # what the archive would refuse, before anything changes
         ia = self.archive_.add_policy(None, pa)
         ib = self.archive_.add_policy(None, pb)
         self.archive_.add_verdict(
@@ -588,7 +591,8 @@ class IBPSLearner(PreferenceLearner):
         """Record the answer to the pending calibration query (``a`` prefers its first policy).
 
         Like :meth:`tell`, but about an already shown pair: the constraint joins the archive and
-        the posterior, the current best moves only under ``incumbent="posterior"``.
+        the posterior; the current best moves only under ``incumbent="posterior"``, and under
+        ``incumbent="gated"`` when the pair holds the current best (as after any answer).
 
         Raises:
             ValueError: on a bad verdict, no pending calibration query, or another teacher than
@@ -605,6 +609,7 @@ class IBPSLearner(PreferenceLearner):
             raise ValueError(
                 f"the calibration query was sent to {tid!r}, got an answer of {teacher!r}"
             )
+        _check_teacher(tid)  # what the archive would refuse, before anything changes
         self.calibration_pending_ = None
         k = self._calibration_item
         ia, ib = self._items[k]

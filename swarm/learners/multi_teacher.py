@@ -172,7 +172,11 @@ def learn_multi(
         raise ValueError("teachers must hold at least one teacher spec, got none")
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
-    if selection == "fixed" and not (0 <= fixed_teacher < len(specs)):
+    if selection == "fixed" and (
+        isinstance(fixed_teacher, bool)
+        or not isinstance(fixed_teacher, int | np.integer)
+        or not 0 <= fixed_teacher < len(specs)
+    ):
         raise ValueError(f"fixed_teacher must be in [0, {len(specs)}), got {fixed_teacher!r}")
     sc = scenarios.get(scenario)
     lrn = make_learner(learner, **(learner_params or {})) if isinstance(learner, str) else learner

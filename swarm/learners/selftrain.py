@@ -74,9 +74,16 @@ def self_train(
         )
         fitness = np.where(differs & np.isfinite(scores), scores, floor)
         es.tell(xs, list(-fitness))
-        i = int(np.argmax(fitness))
-        key = (bool(differs[i]), float(fitness[i]))
-        if np.isfinite(scores[i]) and key > best_key:
+        # the best-scoring informative candidate, else (none differs) the best-scoring one
+        scorable = np.isfinite(scores)
+        pool = np.flatnonzero(differs & scorable)
+        if pool.size == 0:
+            pool = np.flatnonzero(scorable)
+        if pool.size == 0:
+            continue
+        i = int(pool[np.argmax(scores[pool])])
+        key = (bool(differs[i]), float(scores[i]))
+        if key > best_key:
             best, best_key = cands[i], key
     if best is None:
         raise RuntimeError("self-training produced no scorable candidate (every score was nan)")

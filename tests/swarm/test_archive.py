@@ -164,6 +164,22 @@ def test_archive_arrays_feed_the_ranking_svm() -> None:
         (lambda a: a.add_tie(0, 9), "j must be a policy index in [0, 3), got 9"),
         (lambda a: a.set_best(3), "best must be a policy index in [0, 3), got 3"),
         (lambda a: a.index_of("zzz"), "policy_id must name a stored policy, got 'zzz' (3 stored)"),
+        # a skip records nothing, but not about policies that are not stored
+        (lambda a: a.add_verdict(0, 7, "skip"), "j must be a policy index in [0, 3), got 7"),
+        (lambda a: a.add_verdict(-1, 0, "skip"), "i must be a policy index in [0, 3), got -1"),
+        # numpy's str arrays (to_arrays) drop trailing NULs: "p\x00" would come back "p"
+        (
+            lambda a: a.add_policy([1.0, 2.0, 3.0], [0.0, 1.0], policy_id="p\x00"),
+            "policy_id must not contain NUL characters, got 'p\\x00'",
+        ),
+        (
+            lambda a: a.add_constraint(0, 1, teacher="t\x00"),
+            "teacher must not contain NUL characters, got 't\\x00'",
+        ),
+        (
+            lambda a: a.add_tie(0, 1, teacher="\x00"),
+            "teacher must not contain NUL characters, got '\\x00'",
+        ),
     ],
 )
 def test_bad_input_is_rejected_and_changes_nothing(call, message: str) -> None:

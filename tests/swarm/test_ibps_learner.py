@@ -84,6 +84,19 @@ def test_bad_hyperparameters_are_rejected_at_start(kw: dict, msg: str) -> None:
         small(**kw).start(LinearProblem(), np.random.default_rng(0))
 
 
+def test_numpy_numbers_are_hyperparameters_and_booleans_are_not() -> None:
+    # numpy integers used to be refused as "must be an integer" (APRIL takes them), and M=True
+    # used to pass as M = 1
+    lrn = small(popsize=np.int64(4), generations=np.int32(1), min_answers=np.int64(1))
+    lrn.M = np.float32(0.25)
+    lrn.start(LinearProblem(), np.random.default_rng(0))
+    assert lrn.posterior_.M == pytest.approx(0.25 * lrn.range_)
+    with pytest.raises(ValueError, match=re.escape("M must be a finite number > 0, got True")):
+        small(M=True).start(LinearProblem(), np.random.default_rng(0))
+    with pytest.raises(ValueError, match=re.escape("popsize must be an integer >= 2, got True")):
+        small(popsize=True).start(LinearProblem(), np.random.default_rng(0))
+
+
 def test_range_and_M_set_the_posterior_noise_scale() -> None:
     lrn = small(M=0.25).start(LinearProblem(), np.random.default_rng(0))
     # sphere prior: every particle has norm 1, so the range is at most 2 and positive
@@ -455,6 +468,7 @@ def test_a_bad_gossiped_answer_changes_nothing() -> None:
         ((good, np.array([0.5, np.nan, 0.25, 0.25]), "a", "alice"), "phi_b must be a finite"),
         ((good, good, "a", "alice", 0.0), "weight"),
         ((good, good, "a", "alice", 1.5), r"weight must be in \(0, 1\]"),
+        ((good, good, "a", "al\x00ice"), "teacher must not contain NUL characters"),
     ]:
         with pytest.raises(ValueError, match=message):
             lrn.add_gossip(*args)

@@ -229,10 +229,12 @@ def test_competence_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match=re.escape("z and weights must be finite")):
         est.observe_utilities("t", [np.nan], [1.0], "a")
     belief = IBPS(n_particles=10).initialize(d=2)
-    with pytest.raises(
-        ValueError, match=re.escape("phi_b must have shape (k, 2) or (2,), got (3,)")
-    ):
+    with pytest.raises(ValueError, match=re.escape("phi_b must have shape (2,), got (3,)")):
         est.observe("t", belief, np.ones(2), np.ones(3), "a")
+    # one pair only: a (1, d) row used to be stored as a (1, d) difference that refresh() could
+    # not re-evaluate (a matmul error later, far from the call)
+    with pytest.raises(ValueError, match=re.escape("phi_a must have shape (2,), got (1, 2)")):
+        est.observe("t", belief, np.ones((1, 2)), np.zeros(2), "a")
     with pytest.raises(ValueError, match=re.escape("belief must be an IBPS posterior, got dict")):
         est.observe("t", {}, np.ones(2), np.ones(2), "a")
     with pytest.raises(ValueError, match=re.escape("select_teacher needs at least one teacher")):

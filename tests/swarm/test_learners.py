@@ -59,6 +59,42 @@ def test_tell_bad_input(problem):
         lrn.tell("yes")
 
 
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"weight": 2.0}, "weight must be in (0, 1], got 2.0"),
+        ({"weight": 0.0}, "weight must be in (0, 1], got 0.0"),
+        ({"teacher": 5}, "teacher must be a str, got 5"),
+        ({"teacher": "t\x00"}, "teacher must not contain NUL characters"),
+    ],
+)
+def test_a_refused_answer_leaves_the_query_pending(problem, kw, message):
+    # the answer used to be refused only by the archive, after the pending query was dropped,
+    # n_queries_ counted and the challenger stored without its constraint
+    lrn = RandomQueries().start(problem, np.random.default_rng(0))
+    pair = lrn.next_query()
+    with pytest.raises(ValueError, match=re.escape(message)):
+        lrn.tell("a", **kw)
+    assert lrn.pending_ == pair and lrn.n_queries_ == 0
+    assert len(lrn.archive_) == 1 and lrn.archive_.n_constraints == 0
+    lrn.tell("a", teacher="t1", weight=0.5)  # the same query, answered properly
+    assert lrn.best_ is pair[0] and lrn.archive_.constraints.tolist() == [[1, 0]]
+    assert lrn.archive_.weights.tolist() == [0.5] and lrn.n_queries_ == 1
+
+
+def test_a_refused_start_keeps_the_previous_run(problem):
+    # start() used to reset the archive and the best before checking the hyperparameters, so a
+    # refused restart wiped the run and left a stale n_queries_
+    lrn = ExpertOnly().start(problem, np.random.default_rng(0))
+    a, _ = lrn.next_query()
+    lrn.tell("a")
+    lrn.sigma0 = -1.0
+    with pytest.raises(ValueError, match=re.escape("sigma0 must be a finite number > 0, got -1.0")):
+        lrn.start(problem, np.random.default_rng(1))
+    assert lrn.n_queries_ == 1 and len(lrn.archive_) == 2 and lrn.best_ is a
+    assert lrn.archive_.constraints.tolist() == [[1, 0]]
+
+
 def test_expert_only_one_fifth_rule(problem):
     lrn = ExpertOnly(sigma0=0.5).start(problem, np.random.default_rng(0))
     lrn.next_query()
@@ -154,6 +190,9 @@ def test_registry_and_bad_names():
         make_teacher("guru", scenarios.get("maze"), seed=0)
     with pytest.raises(ValueError, match=re.escape("queries must be an integer >= 1, got 0")):
         learn("maze", "random", "oracle", queries=0, seed=0)
+    # a bool is not a count (True used to run one query)
+    with pytest.raises(ValueError, match=re.escape("queries must be an integer >= 1, got True")):
+        learn("maze", "random", "oracle", queries=True, seed=0)
 
 
 def test_cli_learn_json(capsys, tmp_path):

@@ -56,6 +56,12 @@ def test_bad_arguments_are_rejected() -> None:
         learn_multi("maze", tiny(), POOL, 2, seed=0, selection="best")
     with pytest.raises(ValueError, match=re.escape("fixed_teacher must be in [0, 3), got 3")):
         learn_multi("maze", tiny(), POOL, 2, seed=0, selection="fixed", fixed_teacher=3)
+    # not an index: True used to ask teacher 1, 1.5 to fail later with a TypeError
+    for bad in (True, 1.5):
+        with pytest.raises(
+            ValueError, match=re.escape(f"fixed_teacher must be in [0, 3), got {bad}")
+        ):
+            learn_multi("maze", tiny(), POOL, 2, seed=0, selection="fixed", fixed_teacher=bad)
     with pytest.raises(ValueError, match=re.escape("needs a learner with select_teacher()")):
         learn_multi("maze", APRIL(), POOL, 2, seed=0, selection="learner")
     with pytest.raises(ValueError, match=re.escape("queries must be an integer >= 1, got 0")):

@@ -60,6 +60,34 @@ def test_duplicates_of_the_best_are_passed_over(setup):
     assert d == pytest.approx(np.abs(phis[differs] - incumbent.phi).sum(axis=1).min())
 
 
+def test_when_no_candidate_differs_the_best_scoring_one_is_returned(setup):
+    # min_change = 10 exceeds any L1 distance between two histograms (at most 2): nothing
+    # differs, so "passed over unless none differs" leaves the best-scoring candidate of all
+    # (it used to return the first candidate of a generation, every fitness being the floor)
+    problem, incumbent = setup
+    seen = []
+    target = np.full(problem.descriptor_dim, 1.0 / problem.descriptor_dim)
+
+    def acq(phis):
+        s = -np.abs(phis - target).sum(axis=1)
+        seen.append(s)
+        return s
+
+    best = self_train(
+        problem,
+        incumbent,
+        acq,
+        np.random.default_rng(1),
+        sigma0=0.5,
+        popsize=5,
+        generations=3,
+        min_change=10.0,
+    )
+    scores = np.concatenate(seen)
+    assert scores.max() > scores[0]  # the first candidate is not the answer by luck
+    assert -np.abs(best.phi - target).sum() == pytest.approx(scores.max())
+
+
 def test_no_scorable_candidate_is_an_error(setup):
     problem, incumbent = setup
     with pytest.raises(RuntimeError, match="no scorable candidate"):
