@@ -26,6 +26,12 @@ answered):
 5. the query's deadline ``sent_at + deadline_s`` has not passed on arrival; a verdict reached
    after the deadline (a slow human) is not sent either (counted in ``late``).
 
+A query the teacher cannot judge (its ``judge`` raises `ValueError` or `ArithmeticError` on
+the pair, e.g. a simulated teacher whose hidden utility is not finite on tracks of 1e300 m) is
+counted as a rejection and not answered; it does not stop the node (or the `TeacherPool`
+thread that serves every simulated teacher of a run). A verdict that is not one of ``a``,
+``b``, ``tie``, ``skip`` is a broken teacher: `handle` raises.
+
 `HumanTeacher` is a terminal teacher: it prints both demonstrations as a text summary (and calls
 an optional ``show(a, b)`` hook, e.g. a Rerun view) and reads ``a``, ``b``, ``=`` (tie), ``s``
 (skip) or ``q`` (quit, raising `TeacherQuit`).
@@ -331,7 +337,12 @@ class TeacherNode:
             self._reject(q.robot, str(err))
             return None
         self._remember(q.robot, q.query_id)
-        verdict = self.judge(q)
+        try:
+            raw = self.teacher.judge(msg_to_demo(q.a, q.scenario), msg_to_demo(q.b, q.scenario))
+        except (ValueError, ArithmeticError) as err:  # e.g. a utility not finite on this pair
+            self._reject(q.robot, f"query {q.query_id!r} cannot be judged: {err}")
+            return None
+        verdict = self._checked_verdict(raw)
         answered_at = self.clock()
         if answered_at > q.sent_at + q.deadline_s:
             self.late += 1
@@ -363,7 +374,10 @@ class TeacherNode:
         """The teacher's verdict on a validated query (a and b as the robot sent them)."""
         a = msg_to_demo(q.a, q.scenario)
         b = msg_to_demo(q.b, q.scenario)
-        verdict = self.teacher.judge(a, b)
+        return self._checked_verdict(self.teacher.judge(a, b))
+
+    def _checked_verdict(self, verdict: object) -> Verdict:
+        """``verdict`` if it is one; a teacher that returns anything else is broken: raise."""
         if verdict not in ("a", "b", "tie", "skip"):
             raise ValueError(f"{self.teacher!r} returned verdict {verdict!r}")
         return verdict

@@ -42,10 +42,12 @@ Gossip. A robot adds a neighbour's constraint when the neighbour's scenario is i
 descriptor dimension is its own (so the descriptors are of one kind: by default 16 codebook
 states, 48 occupancy cells, 64 for both, or the controller's D weights for ``parametric``;
 blurred and unblurred occupancy histograms are not told apart, so gossiping robots should share
-``occupancy_smooth``), with weight the sender's competence estimate of that teacher; estimates
-at or below 1/2 (no better than a coin) are ignored, except by a learner that weighs gossip by
-its own estimates (``add_gossip``: IBPS), which gets them all: the answers of a teacher judged
-random are the evidence that it is. The constraint joins the learner's archive as two
+``occupancy_smooth``) and its entries are at most `MAX_GOSSIP_MAGNITUDE` in magnitude (so that
+the learners' arithmetic cannot overflow), with weight the sender's competence estimate of that
+teacher; estimates at or below 1/2 (no better than a coin) are ignored, except by a learner
+that weighs gossip by its own estimates (``add_gossip``: IBPS), which gets them all but those
+of competence 0 (a weight of 0, which no archive holds: weights are in (0, 1]): the answers of
+a teacher judged random are the evidence that it is. The constraint joins the learner's archive as two
 descriptor-only policies (no controller weights cross the wire), which APRIL's Ranking-SVM uses
 like any other constraint; a learner with an ``add_gossip(phi_a, phi_b, verdict, teacher,
 weight)`` method gets it there instead (IBPS: evidence about that teacher and about ``w``,
@@ -110,6 +112,19 @@ logger = logging.getLogger(__name__)
 _FLIP = {"a": "b", "b": "a", "tie": "tie", "skip": "skip"}
 UNKNOWN = "_unknown"
 """Rejection-count key when the sender cannot be read from the key."""
+MAX_REJECTION_SENDERS = 256
+"""Most claimed senders whose rejections a robot counts by name (`RobotNode.rejections`); the
+rejections of any further sender are counted under `OTHER_SENDERS`, so that messages under
+many made-up sender ids cannot grow the robot's `Status` reply past the payload limit."""
+OTHER_SENDERS = "_others"
+"""Rejection-count key of the senders beyond the first `MAX_REJECTION_SENDERS`."""
+MAX_GOSSIP_MAGNITUDE = 1e100
+"""Largest magnitude of a gossiped descriptor entry a robot accepts. The wire allows any finite
+float, but the learners' float64 arithmetic on descriptors (differences, dot products; squares
+pass the float64 limit beyond about 1.3e154) can overflow, and a constraint is stored before
+the learner fails on it, so every ``--resume`` would fail again (measured: entries of 1e308
+stopped APRIL and IBPS robots, 1e200 did not). The reference's descriptors are shares in
+[0, 1], or controller weights of order 1 for ``parametric``."""
 
 
 def flip_verdict(verdict: str) -> str:
@@ -383,7 +398,7 @@ class FixedPairBrain:
     def __init__(
         self, scenario_name: str, a: DemonstrationMsg, b: DemonstrationMsg, max_open: int = 1
     ) -> None:
-        if not isinstance(max_open, int) or max_open < 1:
+        if isinstance(max_open, bool) or not isinstance(max_open, int) or max_open < 1:
             raise ValueError(f"max_open must be an integer >= 1, got {max_open!r}")
         self.scenario_name = scenario_name
         self.a, self.b = a, b
@@ -446,7 +461,8 @@ class RobotNode:
 
     Attributes:
         answers: accepted answers per teacher.
-        rejections: rejected messages per claimed sender (teacher or robot id).
+        rejections: rejected messages per claimed sender (teacher or robot id); past
+            `MAX_REJECTION_SENDERS` senders, a new one's under `OTHER_SENDERS`.
         n_answers: accepted answers.
         n_gossip: gossiped constraints added.
         n_sent: queries sent (a reassigned pair counts once per query).
@@ -470,10 +486,13 @@ class RobotNode:
         seed: int = 0,
     ) -> None:
         keys.alive_robot(swarm_id, robot_id)  # validates both
-        if not isinstance(max_queries, int) or max_queries < 0:
+        if isinstance(max_queries, bool) or not isinstance(max_queries, int) or max_queries < 0:
             raise ValueError(f"max_queries must be an integer >= 0, got {max_queries!r}")
         if not (
-            isinstance(deadline_s, int | float) and math.isfinite(deadline_s) and deadline_s > 0
+            isinstance(deadline_s, int | float)
+            and not isinstance(deadline_s, bool)
+            and math.isfinite(deadline_s)
+            and deadline_s > 0
         ):
             raise ValueError(f"deadline_s must be a positive number of seconds, got {deadline_s!r}")
         self.robot_id = robot_id
@@ -563,7 +582,10 @@ class RobotNode:
                 self.n_gossip += 1
 
     def reject(self, sender: str, why: str) -> None:
-        self.rejections[sender] = self.rejections.get(sender, 0) + 1
+        counts = self.rejections
+        if sender not in counts and len(counts) >= MAX_REJECTION_SENDERS:
+            sender = OTHER_SENDERS
+        counts[sender] = counts.get(sender, 0) + 1
         self.n_rejected += 1
         self.last_error = why
 
@@ -725,6 +747,12 @@ class RobotNode:
                     f"gossip descriptors have {len(msg.a)} dimensions, expected "
                     f"{self.brain.descriptor_dim}"
                 )
+            a = np.asarray(msg.a, dtype=np.float64)
+            b = np.asarray(msg.b, dtype=np.float64)
+            if max(np.abs(a).max(), np.abs(b).max()) > MAX_GOSSIP_MAGNITUDE:
+                raise ProtocolError(
+                    f"gossip descriptor entries beyond {MAX_GOSSIP_MAGNITUDE:g} in magnitude"
+                )
             if (sender, tag) in self.gossip_seen:
                 raise ProtocolError(f"duplicate gossip {tag!r} from {sender!r}")
         except ProtocolError as err:
@@ -733,6 +761,8 @@ class RobotNode:
         self.gossip_seen.add((sender, tag))
         if msg.competence <= 0.5 and not self.brain.weighs_gossip:
             return None  # no better than a coin, by the sender's estimate: carries nothing
+        if msg.competence <= 0.0:
+            return None  # weight 0: no archive holds it (weights are in (0, 1]), not an error
         return StoredEvent(
             robot=self.robot_id,
             kind="gossip",
@@ -742,8 +772,8 @@ class RobotNode:
             verdict=msg.verdict,
             weight=float(msg.competence),
             competence=float(msg.competence),
-            a_phi=np.asarray(msg.a, dtype=np.float64),
-            b_phi=np.asarray(msg.b, dtype=np.float64),
+            a_phi=a,
+            b_phi=b,
             at=arrived_at,
         )
 
@@ -1134,6 +1164,7 @@ class RobotHost:
         """
         report = StepReport()
         items = drain(self.inbox, timeout)
+        taken = self.clock()  # every answer that arrived before this is in ``items``
         answers: list[tuple[RobotNode, StoredEvent, Pair]] = []
         gossips: list[tuple[RobotNode, StoredEvent]] = []
         for what, node, key, payload, arrived in items:
@@ -1173,7 +1204,7 @@ class RobotHost:
         # arrive (their callbacks wait for it), so it stays out of the next queries' round trips
         report.metrics = self._flush_metrics()
         self._refresh_status()
-        self._ask(report)
+        self._ask(report, taken)
         return report
 
     def _check_gossip(
@@ -1221,16 +1252,24 @@ class RobotHost:
         self.live_order = sorted(self.live)
         self._rescan = True
 
-    def _ask(self, report: StepReport) -> None:
+    def _ask(self, report: StepReport, taken: float | None = None) -> None:
         """Expire, reassign and ask (module docstring, steps 4-5).
 
         Every robot is visited when a teacher's token changed or `SCAN_PERIOD_S` passed since
         the last full visit (so a deadline is noticed at most that late); in between, only the
         robots that closed a query this step (the others have nothing new to ask).
+
+        Args:
+            report: this step's report (``reassigned`` and ``sent`` are added to).
+            taken: clock time [s] up to which arrivals were taken in this step (None: now).
+                Queries close by their deadline and grace at this time, not at the time the
+                loop gets here: an answer that arrived on time while the loop was busy (a
+                learner's update, the commit) is accepted at the next step.
         """
         now = self.clock()
+        closing = now if taken is None else min(taken, now)
         live = self.live_order
-        holding, sent_before = self._holding(now)
+        holding, sent_before = self._holding(closing)
         if self._rescan or now - self._last_scan >= SCAN_PERIOD_S:
             self._rescan, self._last_scan = False, now
             nodes = self.robots
@@ -1239,7 +1278,7 @@ class RobotHost:
         self._active = {}
         for node in nodes:
             before = node.n_reassigned
-            node.waiting.extend(node.expire(now, holding, sent_before))
+            node.waiting.extend(node.expire(closing, holding, sent_before))
             report.reassigned += node.n_reassigned - before
             if node.done:
                 node.waiting.clear()

@@ -24,6 +24,7 @@ and a ``competence:<teacher>`` column per teacher).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -56,6 +57,7 @@ __all__ = [
     "build_robots",
     "build_teachers",
     "free_endpoint",
+    "learner_stream",
     "load_config",
     "open_client",
     "run_swarm",
@@ -106,17 +108,22 @@ class RunConfig:
     occupancy_smooth: float = 0.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.robots, int) or self.robots < 1:
-            raise ValueError(f"robots must be an integer >= 1, got {self.robots!r}")
-        if not isinstance(self.queries, int) or self.queries < 1:
-            raise ValueError(f"queries must be an integer >= 1, got {self.queries!r}")
+        for name in ("robots", "queries"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         if self.learner not in LEARNERS:
             raise ValueError(
                 f"unknown learner {self.learner!r}; expected one of {sorted(LEARNERS)}"
             )
         if not is_identifier(self.swarm_id):
             raise ValueError(f"swarm_id must match [A-Za-z0-9_-]{{1,64}}, got {self.swarm_id!r}")
-        if not (math.isfinite(self.deadline_s) and self.deadline_s > 0):
+        if not (
+            isinstance(self.deadline_s, int | float)
+            and not isinstance(self.deadline_s, bool)
+            and math.isfinite(self.deadline_s)
+            and self.deadline_s > 0
+        ):
             raise ValueError(
                 f"deadline_s must be a positive number of seconds, got {self.deadline_s!r}"
             )
@@ -209,19 +216,37 @@ def build_teachers(config: RunConfig) -> list[Any]:
     ]
 
 
+_NUMBERED_ROBOT = re.compile(r"r(0|[1-9][0-9]*)")
+
+
+def learner_stream(seed: int, robot_id: str) -> list[int]:
+    """The entropy of robot ``robot_id``'s learner generator in a run of ``seed``.
+
+    ``[seed, 1, k]`` for the robot ``r<k>`` (``r0``, ``r1``, ...; what ``swarm run --robots N``
+    names its robots), so that ``r4`` learns alike whether one process hosts ``r0`` to ``r7``
+    or ``swarm robots --first 4`` hosts it beside ``r5`` to ``r7``; for any other id, ``[seed,
+    3, h]`` with ``h`` the first 64 bits of the id's SHA-1. Robots of different ids never share
+    a stream (short of a SHA-1 collision), whichever processes host them.
+    """
+    match = _NUMBERED_ROBOT.fullmatch(robot_id)
+    if match is not None:
+        return [seed, 1, int(match.group(1))]
+    return [seed, 3, int(hashlib.sha1(robot_id.encode()).hexdigest()[:16], 16)]
+
+
 def build_robots(
     config: RunConfig, store: ArchiveStore, ids: Sequence[str] | None = None
 ) -> list[RobotNode]:
     """Robot nodes for ``ids`` (default all), each restored from its archive in ``store``.
 
-    Every robot works on the same start (``seed``) with its own learner stream; a robot with
-    stored events replays them (``--resume``) and starts a new incarnation.
+    Every robot works on the same start (``seed``) with its own learner stream
+    (`learner_stream`), which depends on its id, not on the other robots of the process; a
+    robot with stored events replays them (``--resume``) and starts a new incarnation.
     """
     sc = config.scenario_obj
     all_ids = config.ids
     nodes: list[RobotNode] = []
     for rid in all_ids if ids is None else ids:
-        index = all_ids.index(rid) if rid in all_ids else len(nodes)
         problem = PolicySearchProblem(
             sc,
             seed=config.seed,
@@ -229,7 +254,7 @@ def build_robots(
             occupancy_smooth=config.occupancy_smooth,
         )
         learner = make_learner(config.learner, **config.learner_params)
-        learner.start(problem, np.random.default_rng([config.seed, 1, index]))
+        learner.start(problem, np.random.default_rng(learner_stream(config.seed, rid)))
         node = RobotNode(
             rid,
             LearnerBrain(learner, sc.name),

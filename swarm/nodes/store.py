@@ -206,8 +206,9 @@ class ArchiveStore:
             change durability: a transaction is durable once committed to the WAL.
 
     Raises:
-        ValueError: the file exists but is not a robot archive, or ``checkpoint_period_s`` is
-            not a positive number of seconds or None.
+        ValueError: the file cannot be opened as a database (e.g. a directory is there), it
+            exists but is not a robot archive, or ``checkpoint_period_s`` is not a positive
+            number of seconds or None.
     """
 
     def __init__(
@@ -224,7 +225,10 @@ class ArchiveStore:
             )
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        try:
+            self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        except sqlite3.Error as err:  # e.g. a directory there
+            raise ValueError(f"cannot open {str(self.path)!r} as a database: {err}") from None
         try:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")

@@ -3,6 +3,7 @@ reassignment, verdict convention, gossip, status, resume, and bad payloads."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import msgspec
@@ -34,6 +35,7 @@ from swarm.nodes.robot import (
     RobotNode,
     flip_verdict,
 )
+from swarm.nodes.run import RunConfig, build_robots, learner_stream
 from swarm.nodes.store import ArchiveStore
 from teachers.node import TeacherPool
 
@@ -260,6 +262,49 @@ def test_deadline_passes_then_the_pair_goes_to_another_teacher(one):
     assert [(e.query_id, e.verdict) for e in one.store.events("r1")] == [("q0-1", "tie")]
 
 
+class _SlowBrain(FixedPairBrain):
+    """A brain whose ``tell`` runs ``during_tell`` once (time passing while a learner works)."""
+
+    during_tell = None
+
+    def tell(self, pair, verdict, teacher, weight=1.0):
+        super().tell(pair, verdict, teacher, weight)
+        hook, self.during_tell = self.during_tell, None
+        if hook is not None:
+            hook()
+
+
+def test_an_answer_on_time_while_the_loop_is_busy_is_accepted(tmp_path):
+    """r2's answer arrives at 1009.5, before its deadline 1010.0, while the loop is busy with
+    r1's answer; the loop then reaches the deadline checks at 1010.5. The query must still be
+    open at the next step: it closes as of the time the loop took in its arrivals."""
+    slow = RobotNode("r1", _SlowBrain("arena", A, B), swarm_id=S, max_queries=5, deadline_s=10.0)
+    net = Net(tmp_path, [slow, fixed_node("r2")])
+    try:
+        net.teacher("alice")
+        net.host.step(0)
+        q1, q2 = (next(q for _, q in net.queries if q.robot == r) for r in ("r1", "r2"))
+        assert q2.sent_at + q2.deadline_s == 1010.0
+
+        def busy() -> None:
+            net.clock.t = 1009.5
+            net.answer(q2)
+            net.clock.t = 1010.5
+
+        slow.brain.during_tell = busy
+        net.clock.t = 1009.0
+        net.answer(q1)
+        first = net.host.step(0)
+        assert (first.answers, first.reassigned) == (1, 0)
+        second = net.host.step(0)  # r2's answer, taken in now; its query is past its deadline
+        r2 = net.host.robots[1]
+        assert (second.answers, r2.n_answers, r2.n_reassigned, r2.rejections) == (1, 1, 0, {})
+        answers = [(e.query_id, e.at) for e in net.store.events("r2") if e.kind == "answer"]
+        assert answers == [(q2.query_id, 1009.5)]
+    finally:
+        net.close()
+
+
 def test_a_vanished_teacher_s_query_is_reassigned_after_the_token_grace(one):
     one.teacher("bob")
     one.host.step(0)
@@ -453,6 +498,74 @@ def test_a_coin_judged_by_the_sender_reaches_an_ibps_robot_only(tmp_path):
         net.close()
 
 
+def test_gossip_of_competence_zero_is_ignored_even_by_an_ibps_robot(tmp_path):
+    """Competence 0 is a valid gossip (in [0, 1]) but a weight of 0, which no archive holds:
+    an IBPS robot, which takes every other estimate, ignores it too, without failing the step
+    (the step's own answer is still committed and counted)."""
+    ibps = make_learner("ibps", n_particles=200, popsize=4, generations=1)
+    node = learner_node(ibps, "r2", 5, 2)
+    net = Net(tmp_path, [node])
+    try:
+        net.teacher("alice")
+        net.host.step(0)
+        ((_, q),) = net.queries
+        d = node.brain.descriptor_dim
+        phi = np.full(d, 1.0 / d)
+        g = Gossip(
+            robot="r9",
+            scenario="arena",
+            a=phi.tolist(),
+            b=phi.tolist(),
+            verdict="a",
+            teacher="liar",
+            competence=0.0,
+            query_id="q0-0",
+        )
+        net.answer(q, "a")
+        net.other.publish(keys.gossip(S, "r9"), encode(g))
+        report = net.host.step(0)
+        assert (report.answers, report.gossip, node.n_answers, node.n_gossip) == (1, 0, 1, 0)
+        assert ibps.n_gossip_ == 0 and node.rejections == {}
+        assert [(e.kind, e.query_id) for e in net.store.events("r2")] == [("answer", q.query_id)]
+    finally:
+        net.close()
+
+
+def test_gossip_with_descriptor_entries_beyond_1e100_is_refused_before_it_is_stored(tmp_path):
+    """Entries of 1e308 are finite, so valid on the wire, but an IBPS robot's posterior update
+    overflowed on them after the constraint was committed (the step raised, and every resume
+    would replay it and raise again). Refused and counted instead; 1e100 itself is accepted."""
+    ibps = make_learner("ibps", n_particles=200, popsize=4, generations=1)
+    node = learner_node(ibps, "r2", 5, 2)
+    net = Net(tmp_path, [node])
+    try:
+        d = node.brain.descriptor_dim
+
+        def put(qid: str, a: list[float]) -> None:
+            g = Gossip(
+                robot="r9",
+                scenario="arena",
+                a=a,
+                b=[0.0] * d,
+                verdict="a",
+                teacher="alice",
+                competence=0.9,
+                query_id=qid,
+            )
+            net.other.publish(keys.gossip(S, "r9"), encode(g))
+            net.host.step(0)
+
+        put("q0-0", [1e308] * d)
+        put("q0-1", [0.0] * (d - 1) + [-1e101])
+        assert node.rejections == {"r9": 2} and node.n_gossip == 0 == ibps.n_gossip_
+        assert "beyond 1e+100 in magnitude" in node.last_error
+        put("q0-2", [1e100] * d)
+        assert node.n_gossip == 1 == ibps.n_gossip_ and node.rejections == {"r9": 2}
+        assert [e.query_id for e in net.store.events("r2")] == ["q0-2"]
+    finally:
+        net.close()
+
+
 def test_gossip_acceptance_rules(tmp_path):
     net = Net(tmp_path, [fixed_node("r1")])
     node = net.host.robots[0]
@@ -498,6 +611,22 @@ def test_status_queryable_reports_counts(one):
     assert key == "swarm/s1/status/r1" and st_.robot == "r1"
     assert st_.answers == {"alice": 1} and st_.rejections == {"bob": 1}
     assert st_.iteration == 2 and st_.extra["sent"] == 2.0
+
+
+def test_rejections_name_at_most_256_senders_so_the_status_reply_stays_small(one):
+    """Bad answers under 300 made-up teacher ids of 64 characters: the first 256 are counted
+    by name, the other 44 under ``_others``; the status reply stays far below 4 MiB (without
+    the bound, about 60,000 such ids made it too large to encode and stopped the loop)."""
+    node = one.host.robots[0]
+    ids = [f"{i:03d}".ljust(64, "x") for i in range(300)]
+    for tid in ids:
+        one.other.publish(keys.answer(S, "r1", tid), b"\xc1")  # never valid msgpack
+    one.host.step(0)
+    assert node.n_rejected == 300 and sum(node.rejections.values()) == 300
+    assert node.rejections == {**dict.fromkeys(ids[:256], 1), "_others": 44}
+    one.host._refresh_status(force=True)
+    assert decode(node.status_bytes, Status).rejections == node.rejections
+    assert len(node.status_bytes) < 256 * 80
 
 
 def test_resume_rebuilds_the_learner_from_the_archive(tmp_path):
@@ -900,3 +1029,52 @@ def test_a_pair_past_its_deadline_goes_to_another_teacher_even_if_the_brain_pref
         assert net.queries[-1][1].teacher == "alice" and net.queries[-1][1].query_id != "q0-2"
     finally:
         net.close()
+
+
+def test_a_robot_s_learner_stream_depends_on_its_id_not_on_its_process(tmp_path):
+    """``swarm robots --first 2 --robots 2`` hosts r2 and r3: they must not learn as r0 and r1
+    of another process do (before, the stream was the position in the process's list), and
+    r2 must learn as r2 of a single process hosting r0 to r3 (``swarm run --robots 4``)."""
+    kw = dict(
+        teachers=[],
+        learner_params={"popsize": 4, "generations": 1},
+        scenario_overrides={"horizon": 20},
+        queries=1,
+    )
+    assert learner_stream(7, "r12") == [7, 1, 12]
+    named = int(hashlib.sha1(b"alice").hexdigest()[:16], 16)
+    assert learner_stream(7, "alice") == [7, 3, named] and learner_stream(7, "r012")[1] == 3
+
+    def challengers(name: str, **config) -> dict[str, np.ndarray]:
+        with ArchiveStore(tmp_path / f"{name}.sqlite") as store:
+            nodes = build_robots(RunConfig(**kw, **config), store)
+            return {n.robot_id: n.brain.next_pair().b.theta for n in nodes}
+
+    low = challengers("low", robots=2, robot_ids=["r0", "r1"])
+    high = challengers("high", robots=2, robot_ids=["r2", "r3"])
+    whole = challengers("whole", robots=4)
+    assert not np.array_equal(low["r0"], high["r2"]) and not np.array_equal(low["r1"], high["r3"])
+    for rid, theta in {**low, **high}.items():
+        np.testing.assert_array_equal(theta, whole[rid])
+
+
+@pytest.mark.parametrize(
+    "build, message",
+    [
+        (lambda: fixed_node(max_queries=True), "max_queries must be an integer >= 0, got True"),
+        (
+            lambda: RobotNode(
+                "r1", FixedPairBrain("arena", A, B), swarm_id=S, max_queries=1, deadline_s=True
+            ),
+            "deadline_s must be a positive number of seconds, got True",
+        ),
+        (lambda: FixedPairBrain("arena", A, B, max_open=True), "max_open must be .* got True"),
+        (lambda: RunConfig(queries=True, teachers=[]), "queries must be .* got True"),
+        (lambda: RunConfig(robots=False, teachers=[]), "robots must be .* got False"),
+        (lambda: RunConfig(deadline_s=True, teachers=[]), "deadline_s must be .* got True"),
+        (lambda: RunConfig(deadline_s="30", teachers=[]), "deadline_s must be .* got '30'"),
+    ],
+)
+def test_booleans_and_strings_are_not_counts_or_seconds(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()

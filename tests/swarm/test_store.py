@@ -122,6 +122,13 @@ def test_a_file_that_is_not_a_database_is_refused(tmp_path):
         ArchiveStore(bad)
 
 
+def test_a_directory_where_the_archive_should_be_is_refused_with_a_value_error(tmp_path):
+    (tmp_path / "archive.sqlite").mkdir()
+    expected = f"cannot open {str(tmp_path / 'archive.sqlite')!r} as a database"
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        ArchiveStore(tmp_path / "archive.sqlite")
+
+
 def test_a_batch_with_a_duplicate_falls_back_without_gaps_in_the_numbering(tmp_path):
     with ArchiveStore(tmp_path / "a.sqlite") as store:
         store.commit([event("r1", "q0-1")])

@@ -552,3 +552,40 @@ def test_robot_presence_sees_robots_that_were_up_before_it():
     presence = RobotPresence(InMemoryBus(hub), "s0", clock=lambda: 0.0).start()
     assert presence.up == {"r0"} and presence.news() == "1 robot(s) of swarm s0 up: r0"
     presence.stop()
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the maze's arithmetic on 1e300 m
+def test_a_query_the_teacher_cannot_judge_is_refused_and_the_pool_serves_on():
+    """Tracks of 1e300 m are finite, so valid on the wire, but the maze's hidden utility is NaN
+    on them and a simulated teacher refuses to judge a NaN (ValueError). That used to escape
+    `handle` and end the pool's loop, which serves every simulated teacher of a run, while
+    their tokens stayed alive. Now: a rejection of that query, and the next one is answered."""
+    maze = scenarios.get("maze")
+    far = DemonstrationMsg(
+        policy="far", descriptor=[0.5, 0.5], dt=0.1, tracks=[[[1e300, 1e300, 0.0]]]
+    )
+    near = DemonstrationMsg(
+        policy="near", descriptor=[0.5, 0.5], dt=0.1, tracks=[[[0.5, 0.5, 0.0]]]
+    )
+    teacher = SimulatedTeacher("alice", maze.utility, Oracle(), seed=0)
+    with pytest.raises(ValueError, match="must be finite, got nan"):
+        teacher.judge(msg_to_demo(far, "maze"), msg_to_demo(near, "maze"))
+    hub = InMemoryHub()
+    tb, rb = InMemoryBus(hub), InMemoryBus(hub)
+    got: list[Answer] = []
+    rb.subscribe("swarm/s1/answer/r1/*", lambda k, p: got.append(decode(p, Answer)))
+    pool = TeacherPool(tb, S, [teacher], scenario="maze").start()
+    try:
+        key = keys.query(S, "alice", "r1")
+        rb.publish(key, encode(query(qid="q0-0", a=far, b=near, scenario="maze", sent_at=1e10)))
+        rb.publish(key, encode(query(qid="q0-1", a=near, b=near, scenario="maze", sent_at=1e10)))
+        assert pool.poll(0) == 1
+        node = pool.nodes["alice"]
+        assert [a.query_id for a in got] == ["q0-1"] and node.rejected == {"r1": 1}
+        assert "'q0-0' cannot be judged: utility of demonstration 'far'" in node.last_error
+        rb.publish(key, encode(query(qid="q0-0", a=near, b=near, scenario="maze", sent_at=1e10)))
+        assert pool.poll(0) == 0 and node.rejected == {"r1": 2}  # remembered: a duplicate
+    finally:
+        pool.stop()
+        tb.close()
+        rb.close()
