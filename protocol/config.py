@@ -70,7 +70,7 @@ def validate_endpoint(endpoint: str, *, listening: bool = False) -> str:
     if not sep or protocol not in _HOST_PORT_PROTOCOLS:
         raise ValueError(f"endpoint must look like {_ENDPOINT_HELP}, got {endpoint!r}")
     host, sep, port = address.rpartition(":")
-    if not sep or not port.isdigit() or not host:
+    if not sep or not (port.isascii() and port.isdigit()) or not host:
         raise ValueError(f"endpoint must look like {_ENDPOINT_HELP}, got {endpoint!r}")
     low = 0 if listening else 1
     if not low <= int(port) <= 65535:
@@ -321,6 +321,8 @@ def write_users_file(path: str | os.PathLike[str], credentials: Mapping[str, str
     file = Path(path)
     fd = os.open(file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w", encoding="ascii") as handle:
+        # os.open's mode applies to a new file only: an existing one keeps its own (e.g. 0644)
+        os.fchmod(handle.fileno(), 0o600)
         handle.writelines(lines)
     return file
 

@@ -14,6 +14,9 @@ Validation rules (`docs/protocol.md` is the normative text):
   match ``[A-Za-z0-9_-]{1,64}``, so each is usable as one key-expression chunk;
 - labels (``policy``, keys of ``summary`` and ``extra``) match ``[A-Za-z0-9_.:-]{1,128}``;
 - every float is finite; times are Unix seconds; durations are positive;
+- a float field holds a Python float or int: a bool or a numpy scalar is refused (msgpack would
+  carry a bool as ``true``, which receivers refuse, and msgspec cannot encode a numpy scalar;
+  only a bool inside ``tracks`` is not looked for);
 - tracks are ``[robot][step] -> [x, y, heading]``: at least one robot, every robot the same
   number (>= 1) of rows, every row exactly 3 floats; descriptors are non-empty, and the two of a
   pair have the same length;
@@ -149,6 +152,10 @@ def _check_choice(name: str, x: object, choices: tuple[str, ...]) -> None:
         raise MalformedMessage(f"{name} must be one of {choices}, got {x!r}")
 
 
+_NUMBER_TYPES: Final = frozenset((float, int))
+"""The exact types a float field holds (no bool, no numpy scalar: msgspec cannot encode one)."""
+
+
 def _check_vector(name: str, values: object) -> int:
     """Check a non-empty list of finite floats; return its length."""
     if type(values) is not list or not values:
@@ -159,7 +166,8 @@ def _check_vector(name: str, values: object) -> int:
         total = sum(values)
     except (TypeError, OverflowError):
         total = math.nan  # a non-number or a huge int: located below
-    if not _finite(total):  # NaN/inf propagate through the sum; overflow is rescanned
+    # NaN/inf propagate through the sum; overflow, a bool or a numpy scalar is rescanned
+    if not _finite(total) or not _NUMBER_TYPES.issuperset(map(type, values)):
         for i, x in enumerate(values):
             _check_finite(f"{name}[{i}]", x)
     return len(values)
@@ -192,7 +200,9 @@ def _check_tracks(name: str, tracks: object) -> None:
                 if type(row) is not list or len(row) != 3:
                     got = f"length {len(row)}" if type(row) is list else type(row).__name__
                     raise MalformedMessage(f"{name}[{r}][{i}] must be [x, y, heading], got {got}")
-        if not _finite(total):
+        # a numpy scalar anywhere makes the sum one (checking every element's type here would
+        # double the cost of decoding; a bool in a row is not detected)
+        if not _finite(total) or type(total) not in _NUMBER_TYPES:
             for i, row in enumerate(robot):
                 for j, x in enumerate(row):
                     _check_finite(f"{name}[{r}][{i}][{j}]", x)
@@ -203,7 +213,7 @@ def _vector_ok(values: object) -> bool:
     if type(values) is not list or not values:
         return False
     try:
-        return _finite(sum(values))
+        return _finite(sum(values)) and _NUMBER_TYPES.issuperset(map(type, values))
     except (TypeError, OverflowError):
         return False
 
@@ -221,7 +231,10 @@ def _tracks_ok(tracks: object) -> bool:
         elif len(robot) != n_rows:
             return False
         try:
-            if set(map(len, robot)) != {3} or not _finite(sum(map(sum, robot))):
+            if set(map(len, robot)) != {3}:
+                return False
+            total = sum(map(sum, robot))
+            if not _finite(total) or type(total) not in _NUMBER_TYPES:
                 return False
         except (TypeError, OverflowError):
             return False

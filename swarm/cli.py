@@ -144,6 +144,9 @@ def _cmd_learn(args: argparse.Namespace) -> int:
     check_descriptor_args(args.descriptor, args.occupancy_smooth)
     show = not args.json and sys.stderr.isatty()
     scenario = __import__("scenarios").get(args.scenario, **args.set)
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        # refused now, not when the outputs are written after the whole run
+        raise ValueError(f"--out must be a directory, got the file {str(args.out)!r}")
     if args.out is not None and (args.out / "metrics.csv").exists():
         raise ValueError(
             f"{str(args.out)!r} already holds a run's metrics.csv: choose another --out (one "

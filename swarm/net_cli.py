@@ -76,6 +76,10 @@ _RUN_DEFAULTS = {
 #: `swarm robots` flags that parse to None, so that ``--ids`` with either is refused
 _ROBOTS_DEFAULTS = {"robots": 1, "first": 0}
 
+#: the `_RUN_DEFAULTS` flags `swarm robots` has too, None when not given (``--resume`` names
+#: those it ignores); a new shard fills them with these defaults
+_SHARD_DEFAULTS = {k: v for k, v in _RUN_DEFAULTS.items() if k not in ("robots", "teachers")}
+
 
 def _teacher_specs(text: str) -> list[str]:
     from teachers import split_teacher_specs
@@ -166,8 +170,8 @@ def register(subparsers: Any) -> None:
     b.add_argument("--resume", type=Path, default=None, help="continue the shard in DIR")
     b.add_argument("--timeout", type=positive_float, default=None, help="stop after [s]")
     _add_credentials(b)
-    show_defaults(b, _ROBOTS_DEFAULTS)
-    b.set_defaults(handler=_cmd_robots)
+    show_defaults(b, {**_ROBOTS_DEFAULTS, **_SHARD_DEFAULTS})
+    b.set_defaults(handler=_cmd_robots, **dict.fromkeys(_SHARD_DEFAULTS))
 
     t = subparsers.add_parser("teach", help="a teacher: a person at the terminal, or simulated")
     t.add_argument("--connect", default=None, help="the hub's endpoint")
@@ -381,10 +385,16 @@ def _refuse_existing_run(out: Path) -> None:
         )
 
 
-def _warn_ignored_on_resume(args: argparse.Namespace, config: Any) -> None:
-    """A resumed run is the run in its ``run.json``; say which flags given now it ignores."""
+def _warn_ignored_on_resume(
+    args: argparse.Namespace,
+    config: Any,
+    flags: dict[str, Any] = _RUN_DEFAULTS,
+    command: str = "run",
+) -> None:
+    """A resumed run is the run in its ``run.json``; say which flags given now it ignores
+    (``flags``: the command's flags that parse to None when not given)."""
     ignored = []
-    for flag in _RUN_DEFAULTS:
+    for flag in flags:
         given = getattr(args, flag)
         if given is None:
             continue
@@ -398,11 +408,22 @@ def _warn_ignored_on_resume(args: argparse.Namespace, config: Any) -> None:
         if flag == "no_gossip":
             ignored.append("--no-gossip (the run's robots gossip)")
         else:
-            name = "scenario" if flag == "scenario" else f"--{flag.replace('_', '-')}"
+            positional = flag == "scenario" and command == "run"  # `swarm robots --scenario`
+            name = "scenario" if positional else f"--{flag.replace('_', '-')}"
             ignored.append(f"{name} {given} (the run has {getattr(config, attr)})")
+    if command == "robots" and not (
+        args.ids is None and args.first is None and args.robots is None
+    ):
+        first = _ROBOTS_DEFAULTS["first"] if args.first is None else args.first
+        n = _ROBOTS_DEFAULTS["robots"] if args.robots is None else args.robots
+        ids = args.ids or [f"r{i}" for i in range(first, first + n)]
+        if ids != config.ids:
+            ignored.append(f"robots {','.join(ids)} (the run has {','.join(config.ids)})")
+    if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
+        ignored.append(f"--out {args.out} (the run's directory is {args.resume})")
     if ignored:
         print(
-            f"swarm run: --resume continues the run as recorded in {args.resume}/run.json; "
+            f"swarm {command}: --resume continues the run as recorded in {args.resume}/run.json; "
             f"ignored: {'; '.join(ignored)}",
             file=sys.stderr,
             flush=True,
@@ -489,10 +510,15 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     from swarm.nodes.store import ArchiveStore
 
     _need_endpoint(args)
+    record = None
     if args.resume is not None:
         config = load_config(args.resume)
         out = args.resume
+        _warn_ignored_on_resume(args, config, _SHARD_DEFAULTS, "robots")
     else:
+        for flag, default in _SHARD_DEFAULTS.items():
+            if getattr(args, flag) is None:
+                setattr(args, flag, default)
         if args.out is None:
             raise ValueError("swarm robots needs --out DIR (or --resume DIR)")
         _refuse_existing_run(args.out)
@@ -506,11 +532,9 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         ids = args.ids or [f"r{i}" for i in range(first, first + n)]
         config = _run_config(args, robots=len(ids), teachers=[], robot_ids=ids)
         out = args.out
-        out.mkdir(parents=True, exist_ok=True)
         from swarm.plugins import loaded_plugins
 
         record = {"config": config.to_json(), "plugins": loaded_plugins()}
-        (out / "run.json").write_text(json.dumps(record, indent=2))
     others = [r for r in config.ids if args.user is not None and r != args.user]
     if others:
         print(
@@ -521,10 +545,16 @@ def _cmd_robots(args: argparse.Namespace) -> int:
             flush=True,
         )
     stop = _stop_on_signals()
+    # the session first: a hub that cannot be reached leaves no run.json behind, which would
+    # make the same command refuse the directory as another run's the next time
     bus = _open(args)
-    store = ArchiveStore(Path(out) / "archive.sqlite")
+    store = None
     host = None
     try:
+        if record is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "run.json").write_text(json.dumps(record, indent=2))
+        store = ArchiveStore(Path(out) / "archive.sqlite")
         robots = build_robots(config, store)
         host = RobotHost(bus, config.swarm_id, robots, store, gossip=config.gossip).start()
         resumed = {r.robot_id: r.n_answers for r in robots}
@@ -541,7 +571,8 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         if host is not None:
             host.stop()
         bus.close()
-        store.close()
+        if store is not None:
+            store.close()
 
 
 # ---------------------------------------------------------------------- status
@@ -590,9 +621,12 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
 
 def _cmd_teach(args: argparse.Namespace) -> int:
+    from protocol.messages import check_identifier
     from teachers.node import LEAVE_LINGER_S, HumanTeacher, RobotPresence, TeacherNode, TeacherQuit
 
     _need_endpoint(args)
+    check_identifier("--id", args.id)  # before the session: bad input is not a network error
+    check_identifier("--swarm-id", args.swarm_id)
     if args.user is not None and args.user != args.id:
         print(
             f"swarm teach: this teacher authenticates as {args.user!r} but answers as "

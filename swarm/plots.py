@@ -187,7 +187,9 @@ def read_metrics_csv(path: str | Path) -> list[dict]:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"no metrics file at {p}")
-    with open(p, newline="") as f:
+    # utf-8-sig: a file saved by a spreadsheet may begin with a byte-order mark, which would
+    # otherwise become part of the first column's name
+    with open(p, newline="", encoding="utf-8-sig") as f:
         reader = csv.DictReader(f)
         if reader.fieldnames is None:
             raise ValueError(f"{p}: empty file, expected a header with {list(REQUIRED_COLUMNS)}")
@@ -196,6 +198,11 @@ def read_metrics_csv(path: str | Path) -> list[dict]:
         for i, row in enumerate(reader):
             if None in row:
                 raise ValueError(f"{p} line {i + 2}: more cells than columns")
+            if None in row.values():  # DictReader's filler for the cells a short row lacks
+                raise ValueError(
+                    f"{p} line {i + 2}: fewer cells than columns, expected "
+                    f"{len(reader.fieldnames)}, got {sum(v is not None for v in row.values())}"
+                )
             rows.append(_normalize(row, f"{p} line {i + 2}"))
     return rows
 

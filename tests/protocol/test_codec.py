@@ -658,6 +658,19 @@ def test_integer_fields_refuse_floats_and_negatives() -> None:
     assert decode(pack(m), Query).iteration == 2**63 - 1
 
 
+@pytest.mark.parametrize(("v", "error"), [(2, WrongVersion), (1.0, MalformedMessage)])
+def test_a_nested_v_is_a_wrong_version_only_when_it_is_an_integer(v, error) -> None:
+    # docs/protocol.md section 6: a nested v that is not an integer is a mistyped field
+    m = raw(query())
+    m["a"]["v"] = v
+    with pytest.raises(error):
+        decode(pack(m), Query)
+    top = raw(query())
+    top["v"] = v
+    with pytest.raises(WrongVersion):  # at the top level, any v but the integer 1
+        decode(pack(top), Query)
+
+
 def test_nested_demonstration_problems_name_their_place() -> None:
     m = raw(query())
     m["b"]["v"] = 2
@@ -1042,6 +1055,27 @@ def test_the_full_checks_still_accept_what_the_fast_path_leaves_to_them():
     assert Answer(**dict(_FP_ANSWER, answered_at=3)).answered_at == 3
     with pytest.raises(MalformedMessage, match="same length"):
         Query(**dict(_FP_QUERY, a=demo, b=DemonstrationMsg(**dict(_FP_DEMO, descriptor=[1.0]))))
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "text"),
+    [
+        ("descriptor", [0.5, True], r"descriptor\[1\] must be a float, got bool"),
+        ("descriptor", [np.float64(0.5)], r"descriptor\[0\] must be a float, got float64"),
+        ("descriptor", [0.5, np.float32(0.5)], r"descriptor\[1\] must be a float, got float32"),
+        ("tracks", [[[0.0, 0.0, np.float64(1.0)]]], r"tracks\[0\]\[0\]\[2\] must be a float"),
+        ("tracks", [[[0.0, 0.0, 0.0], np.zeros(3)]], r"tracks\[0\]\[1\]\[0\] must be a float"),
+    ],
+)
+def test_a_constructor_refuses_values_that_cannot_go_on_the_wire(field, value, text):
+    # a bool would be encoded as msgpack true, which every receiver refuses; msgspec cannot
+    # encode a numpy scalar at all: neither may be built (messages.py's promise)
+    with pytest.raises(MalformedMessage, match=text):
+        DemonstrationMsg(**dict(_FP_DEMO, **{field: value}))
+    gossip = dict(robot="r1", scenario="arena", verdict="a", teacher="t1", competence=0.9)
+    if field == "descriptor":
+        with pytest.raises(MalformedMessage, match="Gossip.b"):
+            Gossip(a=[0.5] * len(value), b=value, **gossip)
 
 
 def test_messages_are_not_tracked_by_the_garbage_collector():

@@ -378,6 +378,15 @@ def test_router_config_reaches_zenoh(tmp_path: Path) -> None:
         zenoh_config_from_file(tmp_path / "missing.json5")
 
 
+def test_users_file_is_private_even_when_it_existed(tmp_path: Path) -> None:
+    existing = tmp_path / "users.txt"
+    existing.write_text("old:pw\n")
+    existing.chmod(0o644)  # open(..., 0o600) alone leaves an existing file's mode as it was
+    users = write_users_file(existing, {"alice": "pw1"})
+    assert users.read_text() == "alice:pw1\n"
+    assert users.stat().st_mode & 0o777 == 0o600
+
+
 @pytest.mark.parametrize(
     ("text", "on"),
     [
@@ -422,6 +431,8 @@ def test_good_endpoints(endpoint: str) -> None:
         ("http/127.0.0.1:7447", "endpoint must look like"),
         ("tcp/127.0.0.1", "endpoint must look like"),
         ("tcp/127.0.0.1:port", "endpoint must look like"),
+        ("tcp/127.0.0.1:\uff17\uff14\uff14\uff17", "endpoint must look like"),  # fullwidth 7447
+        ("tcp/127.0.0.1:\u00b2", "endpoint must look like"),  # a superscript two
         ("tcp/127.0.0.1:0", "port must be in [1, 65535]"),
         ("tcp/127.0.0.1:70000", "port must be in [1, 65535]"),
         ("tcp/[::g]:7447", "invalid IPv6 address"),

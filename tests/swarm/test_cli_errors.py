@@ -477,3 +477,86 @@ def test_a_list_option_reaches_the_scenario_from_the_command_line(capsys):
     assert main([*argv, "--set", "target=[0.5,0.6],horizon=20"]) == 0
     assert main([*argv, "--set", "target=[0.5]"]) == 2
     assert "option 'target' of scenario 'docking' expects 2 numbers" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(60)
+def test_robots_against_a_hub_nobody_runs_leaves_nothing_that_refuses_the_retry(tmp_path, capsys):
+    out = tmp_path / "shard"
+    argv = ["robots", "--connect", free_endpoint(), "--robots", "1", "--out", str(out)]
+    for _ in range(2):  # the same command again: still the hub's fault, not another run's
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert err.startswith("swarm robots: error: cannot connect") and "already holds" not in err
+        assert not out.exists()
+
+
+def _shard(tmp_path, **config):
+    """A run directory as `swarm robots --out` writes it (its run.json only)."""
+    from swarm.nodes.run import RunConfig
+
+    d = tmp_path / "shard"
+    d.mkdir()
+    record = {"config": RunConfig(teachers=[], **config).to_json(), "plugins": []}
+    (d / "run.json").write_text(json.dumps(record))
+    return d
+
+
+@pytest.mark.timeout(60)
+def test_robots_resume_names_the_flags_it_ignores(tmp_path, capsys):
+    d = _shard(tmp_path, scenario="arena", robots=1, robot_ids=["r3"], seed=4)
+    same = ["--ids", "r3", "--seed", "4", "--swarm-id", "s0", "--scenario", "arena"]
+    changed = ["--queries", "7", "--no-gossip", "--out", str(tmp_path / "elsewhere")]
+    argv = ["robots", "--connect", free_endpoint(), "--resume", str(d), *same, *changed]
+    assert main(argv) == 1  # nobody listens: the warning comes before the session
+    err = capsys.readouterr().err
+    assert f"swarm robots: --resume continues the run as recorded in {d}/run.json" in err
+    for note in [
+        "--queries 7 (the run has 20)",
+        "--no-gossip (the run's robots gossip)",
+        f"--out {tmp_path / 'elsewhere'} (the run's directory is {d})",
+    ]:
+        assert note in err
+    for flag in ("--ids", "--seed", "--swarm-id", "--scenario"):  # given, as the run has them
+        assert flag not in err
+    argv = ["robots", "--connect", free_endpoint(), "--resume", str(d), "--robots", "2"]
+    argv += ["--swarm-id", "s9", "--scenario", "maze"]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    for note in [
+        "robots r0,r1 (the run has r3)",
+        "--swarm-id s9 (the run has s0)",
+        "--scenario maze (the run has arena)",
+    ]:
+        assert note in err
+
+
+@pytest.mark.parametrize(
+    ("flag", "value"), [("--id", "a/b"), ("--swarm-id", "s 1"), ("--swarm-id", "*")]
+)
+def test_teach_refuses_a_bad_id_before_it_connects(capsys, flag, value):
+    ids = {"--id": "alice", "--swarm-id": "s0", flag: value}
+    argv = ["teach", "--connect", free_endpoint(), "--rerun", "none"]
+    argv += [x for k, v in ids.items() for x in (k, v)]
+    assert main(argv) == 2  # bad input (2), not an unreachable hub (1)
+    assert f"{flag} must match [A-Za-z0-9_-]{{1,64}}, got {value!r}" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(60)
+def test_run_resume_names_an_out_it_ignores(tmp_path, capsys):
+    d = _shard(tmp_path)
+    other = tmp_path / "elsewhere"
+    argv = ["run", "--resume", str(d), "--connect", free_endpoint(), "--rerun", "none"]
+    assert main([*argv, "--out", str(other)]) == 1  # nobody listens
+    assert f"--out {other} (the run's directory is {d})" in capsys.readouterr().err
+    assert not other.exists()
+    assert main([*argv, "--out", str(d)]) == 1  # the run's own directory is not ignored
+    assert "ignored" not in capsys.readouterr().err
+
+
+def test_learn_refuses_an_out_that_is_a_file_before_it_learns(tmp_path, capsys):
+    f = tmp_path / "taken"
+    f.write_text("not a run directory")
+    argv = ["learn", "maze", "--queries", "1", "--rerun", "none", "--out", str(f)]
+    assert main(argv) == 2  # bad input, refused up front (it was exit 1 after the whole run)
+    assert f"--out must be a directory, got the file {str(f)!r}" in capsys.readouterr().err
+    assert f.read_text() == "not a run directory"

@@ -139,6 +139,27 @@ def test_unknown_columns_and_bad_values_are_rejected(tmp_path):
         read_metrics_csv(p)
 
 
+def test_a_short_row_is_named_as_one_and_not_as_a_bad_value(tmp_path):
+    p = tmp_path / "metrics.csv"
+    # a row of 7 cells: estimated_utility would read as NaN and goal_met as None
+    p.write_text(",".join(REQUIRED_COLUMNS) + "\nmaze,april,oracle,0,robot_0,1,0.2,0.1,0,0\n")
+    assert len(read_metrics_csv(p)) == 1
+    p.write_text(",".join(REQUIRED_COLUMNS) + "\nmaze,april,oracle,0,robot_0,1,0.2\n")
+    with pytest.raises(
+        ValueError, match=re.escape("line 2: fewer cells than columns, expected 10")
+    ):
+        read_metrics_csv(p)
+
+
+def test_a_byte_order_mark_before_the_header_is_not_part_of_a_column_name(tmp_path):
+    p = tmp_path / "metrics.csv"
+    write_metrics_csv(_rows(), p)
+    p.write_bytes(b"\xef\xbb\xbf" + p.read_bytes())  # as a spreadsheet saves UTF-8 CSV
+    rows = read_metrics_csv(p)
+    assert [r["scenario"] for r in rows] == ["maze"] * 8
+    assert [r["true_utility"] for r in rows] == [v for q in VALUES for v in VALUES[q]]
+
+
 def test_plot_runs_writes_pngs_of_the_expected_size(tmp_path):
     a, b = tmp_path / "run_a", tmp_path / "run_b"
     rows = _rows()
