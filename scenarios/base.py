@@ -92,6 +92,12 @@ class Scenario(abc.ABC):
             raise ValueError(f"ir_range must be a positive length in metres, got {self.ir_range!r}")
         if not (0 < self.camera_fov <= 2 * math.pi):
             raise ValueError(f"camera_fov must be in (0, 2*pi] radians, got {self.camera_fov!r}")
+        if not (self.camera_range > 0 and math.isfinite(self.camera_range)):
+            # finite: it sets the spacing of a world's copies (swarm.physics.World)
+            raise ValueError(
+                f"camera_range must be a positive finite length in metres, got "
+                f"{self.camera_range!r}"
+            )
         if not isinstance(self.codebook_size, int) or self.codebook_size < 2:
             raise ValueError(f"codebook_size must be an integer >= 2, got {self.codebook_size!r}")
         if self.utility_name and self.utility_name not in self.utilities():

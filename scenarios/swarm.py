@@ -37,6 +37,13 @@ class Swarm(Scenario):
     cell: float = 0.1
     """Cell side of the coverage grid [m]."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("area_per_robot", "cell"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+
     @property
     def side(self) -> float:
         """Arena side [m], derived from the robot count."""

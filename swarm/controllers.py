@@ -34,12 +34,20 @@ class Controller:
     sigma: float = 0.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_inputs, int) or self.n_inputs < 1:
-            raise ValueError(f"n_inputs must be an integer >= 1, got {self.n_inputs!r}")
-        if not isinstance(self.hidden, int) or self.hidden < 0:
-            raise ValueError(f"hidden must be an integer >= 0, got {self.hidden!r}")
-        if not (self.sigma >= 0 and math.isfinite(self.sigma)):
-            raise ValueError(f"sigma must be a finite number >= 0, got {self.sigma!r}")
+        for name, low in (("n_inputs", 1), ("hidden", 0)):
+            v = getattr(self, name)
+            # numpy integers are integers here; bool is not
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        s = self.sigma
+        if (
+            isinstance(s, bool)
+            or not isinstance(s, int | float | np.integer | np.floating)
+            or not (s >= 0 and math.isfinite(s))
+        ):
+            raise ValueError(f"sigma must be a finite number >= 0, got {s!r}")
+        object.__setattr__(self, "sigma", float(s))
 
     @property
     def dim(self) -> int:

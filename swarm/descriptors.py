@@ -133,6 +133,12 @@ def _fit_vectors(scenario: Scenario, seed: int, rollouts: int, max_vectors: int)
     return v
 
 
+_SIMULATOR_VERSION = "sim2"
+"""Part of a cached codebook's key: changed whenever the simulator's readings change (sim2: an IR
+ray whose origin is beyond a wall the robot sank into reads 1, no longer 0), so that a codebook
+fitted on other readings is not reused."""
+
+
 def codebook_for(
     scenario: Scenario,
     seed: int = 0,
@@ -141,10 +147,10 @@ def codebook_for(
     cache: bool = True,
 ) -> Codebook:
     """The scenario's codebook of ``scenario.codebook_size`` states, fitted on random-controller
-    rollouts and cached on disk under a key naming the exact configuration and seed."""
-    digest = hashlib.sha1(f"{scenario.key}|{seed}|{rollouts}|{max_vectors}".encode()).hexdigest()[
-        :16
-    ]
+    rollouts and cached on disk under a key naming the exact configuration, the seed and the
+    simulator's version (`_SIMULATOR_VERSION`)."""
+    key = f"{_SIMULATOR_VERSION}|{scenario.key}|{seed}|{rollouts}|{max_vectors}"
+    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
     path = cache_dir() / "codebooks" / f"{scenario.name}-{digest}.npz"
     if cache and path.exists():
         return Codebook.load(path)

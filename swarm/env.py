@@ -135,7 +135,7 @@ class SwarmEnv(ParallelEnv):
 
     @property
     def headings(self) -> np.ndarray:
-        """``(n,)`` robot headings [rad] in (-pi, pi]."""
+        """``(n,)`` robot headings [rad] in [-pi, pi)."""
         return self.world.headings.copy()
 
     @property

@@ -7,6 +7,10 @@ robots and each other. All robots are read and written in one batched call (``py
 A world can hold ``copies`` independent replicas of a scenario side by side (far enough apart that
 no sensor or contact crosses between them): one step then advances K rollouts at once, which is how
 candidate controllers are evaluated in batches.
+
+Placing the robots (``set_poses``, which every reset does) after the world has stepped rebuilds the
+pymunk space: pymunk keeps contacts (their impulses warm-start the solver) and the order of its
+spatial index from earlier steps, so an episode would otherwise depend on the episodes before it.
 """
 
 from __future__ import annotations
@@ -41,12 +45,13 @@ class World:
         static_discs: ``(copies * K, 2)`` static robot centres, translated.
         beacons, zones: translated beacons ``(copies * B, 2)`` and zones ``(copies * Z, 4)``.
         positions: ``(n, 2)`` robot centres [m] after the last sync.
-        headings: ``(n,)`` robot headings [rad] after the last sync.
+        headings: ``(n,)`` robot headings [rad] in [-pi, pi) after the last sync.
     """
 
     def __init__(self, scenario: Scenario, copies: int = 1) -> None:
-        if not isinstance(copies, int) or copies < 1:
+        if isinstance(copies, bool) or not isinstance(copies, int | np.integer) or copies < 1:
             raise ValueError(f"copies must be an integer >= 1, got {copies!r}")
+        copies = int(copies)
         self.scenario = scenario
         self.copies = copies
         self.n_per_copy = scenario.n_robots
@@ -130,10 +135,12 @@ class World:
         self._write_buf = pb.Buffer()
         self.positions = np.zeros((self.n, 2))
         self.headings = np.zeros(self.n)
+        self._stepped = False
 
     def set_poses(self, poses: np.ndarray) -> None:
         """Place every robot: ``poses (n, 3)`` x, y, heading, each in its copy's own frame (the
-        copy's offset is added here). Velocities are zeroed."""
+        copy's offset is added here). Velocities are zeroed, and the space is rebuilt if it has
+        stepped, so that what follows does not depend on what came before."""
         poses = np.asarray(poses, dtype=np.float64)
         if poses.shape != (self.n, 3):
             raise ValueError(f"poses must have shape {(self.n, 3)}, got {poses.shape}")
@@ -142,6 +149,8 @@ class World:
             raise ValueError(
                 f"poses must be finite, got {poses[bad][0].tolist()} for robot {int(np.argmax(bad))}"
             )
+        if self._stepped:
+            self._build()
         copy_of = np.arange(self.n) // self.n_per_copy
         world_xy = poses[:, :2] + self.offsets[copy_of]
         for body, (x, y), th in zip(self.bodies, world_xy, poses[:, 2], strict=True):
@@ -164,7 +173,10 @@ class World:
         )
         r = rows[self._robot_rows]
         self.positions[self._robot_of_row] = r[:, self._pos_off : self._pos_off + 2]
-        self.headings[self._robot_of_row] = r[:, self._angle_off]
+        # headings wrap to [-pi, pi); pymunk's angle accumulates (and start poses may be unwrapped)
+        self.headings[self._robot_of_row] = (r[:, self._angle_off] + math.pi) % (
+            2 * math.pi
+        ) - math.pi
 
     def step(self, wheels: np.ndarray) -> None:
         """Advance one control step with wheel commands ``wheels (n, 2)`` in [-1, 1] (left, right)."""
@@ -180,9 +192,8 @@ class World:
         buf[rr, self._ang_off] = omega[ro]
         self._write_buf.set_float_buf(buf.tobytes())
         pb.set_space_bodies(self.space, _ROBOT_FIELDS, self._write_buf)
+        self._stepped = True
         h = self.dt / self.substeps
         for _ in range(self.substeps):
             self.space.step(h)
         self.sync()
-        # headings wrap to (-pi, pi]; pymunk's angle accumulates
-        self.headings[:] = (self.headings + math.pi) % (2 * math.pi) - math.pi

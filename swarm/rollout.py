@@ -100,6 +100,8 @@ class Rollouts:
         n = env.n
         per_robot = np.repeat(thetas, m, axis=0)  # (n, D)
         noise_rng = np.random.default_rng([seed, 7919])
+        # the env truncates after max_cycles (the horizon by default); a rollout may be longer
+        env.max_cycles = T
         obs = env.reset_arrays(seed=seed, common_start=True)
         tracks = np.empty((n, T + 1, 3))
         tracks[:, 0] = env.poses

@@ -99,7 +99,9 @@ def ray_distances(
         directions: ``(R, 2)`` unit directions.
         owners: ``(R,)`` index of the robot casting each ray (into ``positions``).
         max_range: ray length [m].
-        positions: ``(n, 2)`` centres of the ray-casting robots (for culling).
+        positions: ``(n, 2)`` centres of the ray-casting robots (for culling, and because a
+            wall between a robot's centre and a ray's origin, a robot sunk into the wall, makes
+            that ray read 0).
         segments: ``(S, 4)`` wall segments.
         discs: ``(C, 2)`` disc centres that rays can hit (robots, static robots).
         disc_radius: radius of every disc [m].
@@ -152,6 +154,19 @@ def ray_distances(
             ok &= (t >= 0) & (t <= max_range) & (s >= -_END_TOL) & (s <= 1 + _END_TOL)
             hit_rays.append(rays[ok])
             hit_t.append(t[ok])
+            # a robot sunk into a wall (contacts are soft) has ray origins beyond it: the wall
+            # crosses its body between centre and origin, so the ray reads 0, as it does for an
+            # origin inside a disc (a ray cast from the origin alone would miss it and read clear)
+            c = positions[owners[rays]]
+            v = o - c
+            cross = v[:, 0] * e[:, 1] - v[:, 1] * e[:, 0]
+            par = np.abs(cross) > 1e-15
+            safe = np.where(par, cross, 1.0)
+            tau = ((a[:, 0] - c[:, 0]) * e[:, 1] - (a[:, 1] - c[:, 1]) * e[:, 0]) / safe
+            sc = ((a[:, 0] - c[:, 0]) * v[:, 1] - (a[:, 1] - c[:, 1]) * v[:, 0]) / safe
+            inside = par & (tau >= 0) & (tau <= 1) & (sc >= -_END_TOL) & (sc <= 1 + _END_TOL)
+            hit_rays.append(rays[inside])
+            hit_t.append(np.zeros(int(inside.sum())))
     if len(discs):
         ri, cj = close_pairs(positions, discs, reach + disc_radius)
         if disc_owner is not None:
@@ -192,8 +207,9 @@ def ir_readings(
 ) -> np.ndarray:
     """IR proximity of every robot, ``(n, k)`` in [0, 1]: ``1 - distance / ir_range``.
 
-    Rays start on the robot's surface. ``discs`` are all discs rays can hit (robots first, as
-    ``disc_owner`` says, then static robots with owner -1).
+    Rays start on the robot's surface; a ray whose origin is inside another disc or beyond a
+    wall the robot has sunk into (contacts are soft) reads 1. ``discs`` are all discs rays can
+    hit (robots first, as ``disc_owner`` says, then static robots with owner -1).
     """
     n, k = len(positions), len(angles)
     if k == 0 or n == 0:

@@ -56,6 +56,32 @@ def test_overrides_apply_and_validate():
         scenarios.get("swarm", utility_name="speed")
 
 
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("inf"), float("nan")])
+def test_camera_range_must_be_positive_and_finite(bad):
+    # inf used to make the copies' spacing inf and every wall and robot position NaN; 0 and
+    # negative ranges silently blinded the camera
+    with pytest.raises(
+        ValueError,
+        match=re.escape(f"camera_range must be a positive finite length in metres, got {bad!r}"),
+    ):
+        scenarios.get("docking", camera_range=bad)
+    assert scenarios.get("docking", camera_range=2).camera_range == 2.0
+
+
+@pytest.mark.parametrize(
+    ("option", "bad"),
+    [("cell", 0.0), ("cell", -0.1), ("cell", float("nan")), ("area_per_robot", -1.0)]
+    + [("area_per_robot", float("inf"))],
+)
+def test_swarm_sizes_must_be_positive_and_finite(option, bad):
+    # cell=0 divided by zero in the coverage, cell=-0.1 gave a silently wrong coverage, a
+    # negative area a "math domain error" and an infinite one a huge allocation
+    with pytest.raises(
+        ValueError, match=re.escape(f"{option} must be a positive finite number, got {bad!r}")
+    ):
+        scenarios.get("swarm", **{option: bad})
+
+
 def test_duplicate_registration_is_refused():
     @dataclass(frozen=True)
     class FakeMaze(Scenario):

@@ -63,3 +63,18 @@ def test_bad_input():
         c.log_prob(np.zeros((1, 3)), np.zeros((1, 2)), np.zeros(c.dim))
     with pytest.raises(ValueError, match=re.escape("sigma must be a finite number >= 0, got -1")):
         Controller(3, sigma=-1)
+
+
+def test_numpy_integers_are_taken_and_bools_refused():
+    # a numpy integer (e.g. an observation size computed with numpy) used to be refused as "not an
+    # integer", and True was taken for 1
+    c = Controller(np.int64(3), hidden=np.int32(2), sigma=np.float32(0.5))
+    assert (c.n_inputs, c.hidden, c.sigma) == (3, 2, 0.5)
+    assert type(c.n_inputs) is int and type(c.hidden) is int and type(c.sigma) is float
+    assert c == Controller(3, hidden=2, sigma=0.5)
+    with pytest.raises(ValueError, match=re.escape("n_inputs must be an integer >= 1, got True")):
+        Controller(True)
+    with pytest.raises(ValueError, match=re.escape("hidden must be an integer >= 0, got False")):
+        Controller(3, hidden=False)
+    with pytest.raises(ValueError, match=re.escape("sigma must be a finite number >= 0, got '1'")):
+        Controller(3, sigma="1")

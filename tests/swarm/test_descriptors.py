@@ -213,3 +213,18 @@ def test_histogram_of_no_robot_and_blur_widths_of_numpy_types():
     )
     with pytest.raises(ValueError, match="sigma must be a number of cells in"):
         smooth_occupancy(h, (3, 2), True)
+
+
+def test_a_codebook_cached_by_an_older_simulator_is_not_reused(maze_book):
+    # the cache key used to name only the configuration and seed: a codebook fitted before the
+    # IR readings changed (a ray starting beyond a wall read 0) would have been loaded forever
+    import hashlib
+
+    maze = scenarios.get("maze")
+    old_key = f"{maze.key}|0|8|20000"
+    old = cache_dir() / "codebooks" / f"maze-{hashlib.sha1(old_key.encode()).hexdigest()[:16]}.npz"
+    Codebook(np.zeros((16, 10))).save(old)
+    got = codebook_for(maze, seed=0, rollouts=8)
+    np.testing.assert_array_equal(got.centroids, maze_book.centroids)
+    assert not np.allclose(got.centroids, 0.0)
+    old.unlink()

@@ -60,6 +60,28 @@ def test_same_seed_same_trajectory_and_other_seed_differs():
     assert not np.allclose(a, c)
 
 
+def test_an_episode_does_not_depend_on_the_episodes_before_it():
+    # pymunk keeps contacts (warm-start impulses) and its spatial index's order across steps; a
+    # reset used to keep them, so the same seed after another episode gave another trajectory
+    def episode(env, seed, steps=150):
+        env.reset_arrays(seed=seed)
+        rng = np.random.default_rng(seed)
+        out = []
+        for t in range(steps):
+            if t % 20 == 0:  # persistent commands push robots into walls and each other
+                a = rng.uniform(-1, 1, (env.n, 2))
+            env.step_arrays(a)
+            out.append(env.poses)
+        return np.array(out)
+
+    fresh = episode(SwarmEnv("swarm", n_robots=20), 0)
+    env = SwarmEnv("swarm", n_robots=20)
+    episode(env, 1)
+    np.testing.assert_array_equal(episode(env, 0), fresh)
+    episode(env, 2, steps=7)
+    np.testing.assert_array_equal(episode(env, 0), fresh)
+
+
 def test_copies_are_independent_replicas():
     single = SwarmEnv("arena")
     multi = SwarmEnv("arena", copies=3)

@@ -62,3 +62,18 @@ def test_world_maps_batched_rows_to_robots():
         w.set_poses(poses[:5])
     with pytest.raises(ValueError, match="copies must be an integer >= 1, got 0"):
         World(scenarios.get("maze"), copies=0)
+
+
+def test_start_headings_are_wrapped_like_stepped_ones():
+    # set_poses used to keep an unwrapped start heading until the first step
+    w = World(scenarios.get("maze"))
+    w.set_poses(np.array([[0.1, 0.12, 3 * np.pi / 2]]))
+    assert w.headings[0] == pytest.approx(-np.pi / 2)
+    w.set_poses(np.array([[0.1, 0.12, np.pi]]))
+    assert w.headings[0] == pytest.approx(-np.pi)
+
+
+def test_copies_takes_numpy_integers_and_refuses_bools():
+    assert World(scenarios.get("maze"), copies=np.int64(3)).n == 3
+    with pytest.raises(ValueError, match="copies must be an integer >= 1, got True"):
+        World(scenarios.get("maze"), copies=True)

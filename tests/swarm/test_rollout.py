@@ -57,3 +57,20 @@ def test_rollouts_bad_input():
         r.run(np.zeros((2, 3)), seed=0)
     with pytest.raises(ValueError, match="thetas must be finite"):
         r.run(np.full((1, c.dim), np.nan), seed=0)
+
+
+def test_rollouts_longer_and_shorter_than_the_horizon():
+    # the env truncates at the horizon by default; a longer rollout used to raise "step() called
+    # on a finished episode" at step horizon + 1
+    sc = scenarios.get("maze", horizon=20)
+    c = Controller(8, hidden=4)
+    theta = c.init(np.random.default_rng(3), scale=2.0)
+    runner = Rollouts(sc, c)
+    default = runner.run(theta[None], seed=5)[0]
+    longer = runner.run(theta[None], seed=5, steps=35)[0]
+    shorter = runner.run(theta[None], seed=5, steps=7)[0]
+    assert default.tracks.shape == (1, 21, 3)
+    assert longer.tracks.shape == (1, 36, 3)
+    assert shorter.tracks.shape == (1, 8, 3)
+    np.testing.assert_array_equal(longer.tracks[:, :21], default.tracks)
+    np.testing.assert_array_equal(shorter.tracks, default.tracks[:, :8])

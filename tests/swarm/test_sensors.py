@@ -106,18 +106,23 @@ def test_close_pairs_brute_force_and_tree_agree():
 
 
 def _pymunk_reference(env: SwarmEnv) -> np.ndarray:
-    """IR readings from pymunk's segment queries, one ray at a time."""
+    """IR readings from pymunk's segment queries, one ray at a time. A ray whose origin is
+    beyond a wall the robot has sunk into (a wall segment between its centre and the origin)
+    reads 1 (distance 0)."""
     w, sc = env.world, env.scenario
     out = np.zeros((env.n, sc.ir_rays))
     for i in range(env.n):
         p, h = w.positions[i], w.headings[i]
+        own = pymunk.ShapeFilter(group=i + 1)
         for k, ang in enumerate(env._angles):
             u = np.array([math.cos(h + ang), math.sin(h + ang)])
             start = p + ROBOT_RADIUS * u
             end = start + sc.ir_range * u
-            hit = w.space.segment_query_first(
-                tuple(start), tuple(end), 0.0, pymunk.ShapeFilter(group=i + 1)
-            )
+            behind = w.space.segment_query(tuple(p), tuple(start), 0.0, own)
+            if any(isinstance(q.shape, pymunk.Segment) for q in behind):
+                out[i, k] = 1.0
+                continue
+            hit = w.space.segment_query_first(tuple(start), tuple(end), 0.0, own)
             out[i, k] = 0.0 if hit is None else 1.0 - hit.alpha
     return out
 
@@ -183,3 +188,22 @@ def test_a_line_of_sight_through_a_wall_end_point_is_blocked():
         other = end + rng.uniform(-0.3, 0.3, 2)
         blocked += bool(sensors._occluded(p[None], q[None], np.array([[*end, *other]]))[0])
     assert blocked == 200
+
+
+def test_a_ray_whose_origin_is_beyond_a_wall_reads_contact():
+    # a robot sunk 1 mm into the bottom wall (contacts are soft): its -90 degree ray starts 1 mm
+    # below the wall, where a ray cast from the origin alone (pymunk's query) sees nothing; the
+    # wall crosses the robot's body, so the ray reads 1 (distance 0), as inside a disc
+    env = SwarmEnv(Layout(n_robots=1))
+    obs = env.reset_arrays(poses=np.array([[0.5, ROBOT_RADIUS - 0.001, 0.0]]))
+    start = (0.5, -0.001)
+    miss = env.world.space.segment_query_first(
+        start, (0.5, -0.101), 0.0, pymunk.ShapeFilter(group=1)
+    )
+    assert miss is None
+    assert obs[0, 2] == 1.0
+    # the -49 degree ray starts above the wall and meets it after y0 / sin(49 deg)
+    y0 = ROBOT_RADIUS - 0.001 - ROBOT_RADIUS * math.sin(math.radians(49.0))
+    d = y0 / math.sin(math.radians(49.0))
+    assert obs[0, 1] == pytest.approx(1 - d / 0.1, abs=1e-6)
+    np.testing.assert_allclose(obs[:, :8], _pymunk_reference(env), atol=1e-6)
