@@ -42,8 +42,9 @@ Gossip. A robot adds a neighbour's constraint when the neighbour's scenario is i
 descriptor dimension is its own (so the descriptors are of one kind: by default 16 codebook
 states, 48 occupancy cells, 64 for both, or the controller's D weights for ``parametric``;
 blurred and unblurred occupancy histograms are not told apart, so gossiping robots should share
-``occupancy_smooth``) and its entries are at most `MAX_GOSSIP_MAGNITUDE` in magnitude (so that
-the learners' arithmetic cannot overflow), with weight the sender's competence estimate of that
+``occupancy_smooth``), its entries are at most `MAX_GOSSIP_MAGNITUDE` in magnitude (so that
+the learners' arithmetic cannot overflow) and it names one of at most `MAX_GOSSIP_TEACHERS`
+teachers (so that the status reply stays small), with weight the sender's competence estimate of that
 teacher; estimates at or below 1/2 (no better than a coin) are ignored, except by a learner
 that weighs gossip by its own estimates (``add_gossip``: IBPS), which gets them all but those
 of competence 0 (a weight of 0, which no archive holds: weights are in (0, 1]): the answers of
@@ -71,6 +72,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, cast, runtime_checkable
 
+import msgspec
 import numpy as np
 
 from protocol import keys
@@ -125,6 +127,11 @@ pass the float64 limit beyond about 1.3e154) can overflow, and a constraint is s
 the learner fails on it, so every ``--resume`` would fail again (measured: entries of 1e308
 stopped APRIL and IBPS robots, 1e200 did not). The reference's descriptors are shares in
 [0, 1], or controller weights of order 1 for ``parametric``."""
+MAX_GOSSIP_TEACHERS = 256
+"""Most distinct teachers a robot takes gossip about (`RobotNode.check_gossip`); gossip naming
+a further teacher is refused and counted. A learner that keeps an estimate per gossiped teacher
+(IBPS) reports them all in its `Status`, so gossip naming made-up teachers could otherwise grow
+that reply past the payload limit, as made-up senders could the rejection counts."""
 
 
 def flip_verdict(verdict: str) -> str:
@@ -515,6 +522,7 @@ class RobotNode:
         self.n_rejected = 0
         self.iteration = 0
         self.gossip_seen: set[tuple[str, str]] = set()
+        self.gossip_teachers: set[str] = set()  # the teachers named by accepted gossip
         self.n_calibrations = 0
         self.calibration_due = False
         self.status_bytes: bytes | None = None
@@ -579,6 +587,7 @@ class RobotNode:
                     f"{ev.source}:{ev.query_id}",
                 )
                 self.gossip_seen.add((ev.source, ev.query_id))
+                self.gossip_teachers.add(ev.teacher)
                 self.n_gossip += 1
 
     def reject(self, sender: str, why: str) -> None:
@@ -755,6 +764,12 @@ class RobotNode:
                 )
             if (sender, tag) in self.gossip_seen:
                 raise ProtocolError(f"duplicate gossip {tag!r} from {sender!r}")
+            teachers = self.gossip_teachers
+            if msg.teacher not in teachers and len(teachers) >= MAX_GOSSIP_TEACHERS:
+                raise ProtocolError(
+                    f"gossip about teacher {msg.teacher!r}: gossip about at most "
+                    f"{MAX_GOSSIP_TEACHERS} teachers is taken"
+                )
         except ProtocolError as err:
             self.reject(sender, str(err))
             return None
@@ -763,6 +778,7 @@ class RobotNode:
             return None  # no better than a coin, by the sender's estimate: carries nothing
         if msg.competence <= 0.0:
             return None  # weight 0: no archive holds it (weights are in (0, 1]), not an error
+        self.gossip_teachers.add(msg.teacher)
         return StoredEvent(
             robot=self.robot_id,
             kind="gossip",
@@ -982,6 +998,31 @@ class RobotNode:
             },
         )
 
+    def status_payload(self, now: float) -> bytes:
+        """The encoded `status`; should it pass the payload limit (its maps are keyed by
+        teachers and senders, which the caps above bound, but teachers the robot asked are
+        not capped), each map keeps its `MAX_REJECTION_SENDERS` largest entries and
+        ``extra["truncated"]`` is 1, so the reply never fails the loop."""
+        st = self.status(now)
+        try:
+            return encode(st)
+        except OversizedMessage:
+            logger.warning("robot %s: status too large, its maps truncated", self.robot_id)
+
+        def top(m: dict[str, Any]) -> dict[str, Any]:
+            keep = sorted(m, key=lambda k: (-m[k], k))[:MAX_REJECTION_SENDERS]
+            return {k: m[k] for k in keep}
+
+        return encode(
+            msgspec.structs.replace(
+                st,
+                answers=top(st.answers),
+                rejections=top(st.rejections),
+                competence=top(st.competence),
+                extra={**st.extra, "truncated": 1.0},
+            )
+        )
+
 
 def _ident(ev: StoredEvent) -> tuple[str, str, str]:
     """An event's unique key in the store."""
@@ -1119,7 +1160,7 @@ class RobotHost:
                 put(("answer", node, key, payload, clock()))
 
             h.append(self.bus.subscribe(keys.answers_for(s, node.robot_id), on_answer))
-            node.status_bytes = encode(node.status(now))
+            node.status_bytes = node.status_payload(now)
 
             def on_status(key_expr: str, payload: bytes, node: RobotNode = node) -> bytes | None:
                 return node.status_bytes  # prepared by the loop: no work on this thread
@@ -1347,7 +1388,7 @@ class RobotHost:
             return
         self._last_status = now
         for node in self.robots:
-            node.status_bytes = encode(node.status(now))
+            node.status_bytes = node.status_payload(now)
 
     def run(self, until: Callable[[], bool] | None = None, timeout_s: float | None = None) -> bool:
         """Step until every robot is done, ``until()`` is true, or ``timeout_s`` [s] passed.

@@ -16,6 +16,7 @@ import scenarios
 from protocol import keys
 from protocol.bus import InMemoryBus, InMemoryHub
 from protocol.codec import decode, encode
+from protocol.errors import OversizedMessage
 from protocol.messages import (
     Answer,
     AnswerBatch,
@@ -529,6 +530,66 @@ def test_gossip_of_competence_zero_is_ignored_even_by_an_ibps_robot(tmp_path):
         assert [(e.kind, e.query_id) for e in net.store.events("r2")] == [("answer", q.query_id)]
     finally:
         net.close()
+
+
+def test_gossip_names_at_most_256_teachers_so_the_status_reply_stays_small(tmp_path):
+    """Gossip about 300 made-up teachers: an IBPS robot keeps a competence estimate per
+    gossiped teacher and reports each in its status, so only the first 256 teachers are taken
+    (their constraints stored), the other 44 messages refused and counted; more gossip about a
+    teacher already taken still is, and a resumed robot keeps the bound."""
+    ibps = make_learner("ibps", n_particles=200, popsize=4, generations=1)
+    node = learner_node(ibps, "r2", 5, 2)
+    net = Net(tmp_path, [node])
+    d = node.brain.descriptor_dim
+    a, b = np.full(d, 1.0 / d), np.zeros(d)
+    b[0] = 1.0
+    names = [f"t{i:03d}" for i in range(300)]
+
+    def gossip(teacher: str, qid: str) -> bytes:
+        g = Gossip(
+            robot="r9", scenario="arena", a=a.tolist(), b=b.tolist(), verdict="a",
+            teacher=teacher, competence=0.9, query_id=qid,
+        )  # fmt: skip
+        return encode(g)
+
+    try:
+        for i, t in enumerate(names):
+            net.other.publish(keys.gossip(S, "r9"), gossip(t, f"g{i}"))
+        net.other.publish(keys.gossip(S, "r9"), gossip(names[0], "again"))
+        report = net.host.step(0)
+        assert (report.gossip, node.n_gossip, node.n_rejected) == (257, 257, 44)
+        assert node.rejections == {"r9": 44} and node.gossip_teachers == set(names[:256])
+        assert set(ibps.competence_) >= set(names[:256]) and not set(ibps.competence_) & set(
+            names[256:]
+        )
+        net.host._refresh_status(force=True)
+        assert set(decode(node.status_bytes, Status).competence) == set(ibps.competence_)
+        stored = [e.teacher for e in net.store.events("r2") if e.kind == "gossip"]
+        assert sorted(stored) == sorted(names[:256] + [names[0]])
+        again = learner_node(make_learner("ibps", n_particles=200, popsize=4, generations=1))
+        again.restore(net.store.events("r2"))
+        assert again.gossip_teachers == set(names[:256])
+        assert (
+            again.check_gossip("r9", decode(gossip(names[299], "new"), Gossip), "new", 0.0) is None
+        )
+        assert again.rejections == {"r9": 1}
+    finally:
+        net.close()
+
+
+def test_a_status_past_the_payload_limit_is_truncated_not_raised():
+    """70,000 teachers each answered once (a swarm without access control, where anyone may
+    be a teacher): the full status would pass 4 MiB; the reply keeps the 256 largest counts
+    per map, says so in ``extra``, and decodes."""
+    node = fixed_node()
+    node.answers = {f"{i:05d}".ljust(64, "t"): 1 for i in range(70_000)}
+    node.answers["busy"] = 9
+    with pytest.raises(OversizedMessage):
+        encode(node.status(0.0))
+    st = decode(node.status_payload(0.0), Status)
+    assert len(st.answers) == 256 and st.answers["busy"] == 9 and st.extra["truncated"] == 1.0
+    assert set(st.answers) - {"busy"} == {f"{i:05d}".ljust(64, "t") for i in range(255)}
+    assert "truncated" not in decode(fixed_node().status_payload(0.0), Status).extra
 
 
 def test_gossip_with_descriptor_entries_beyond_1e100_is_refused_before_it_is_stored(tmp_path):
