@@ -314,6 +314,7 @@ class Viz:
         self._query: int | None = None
         self._teachers: list[str] = []
         self._links: dict[tuple[str, str], int | None] = {}
+        self._labels: dict[str, int] = {}  # robot labels of log_best_paths -> index
         self._pending: dict[str, _Rows] = {}
         self._statics_done = False
         self._demo_rows: dict[str, int] = {}
@@ -847,6 +848,83 @@ class Viz:
             self._time(step=self._step, query=self._query)
             self._rec.log("log/queries", rr.TextLog(text, level=level))
 
+    def log_best_paths(
+        self,
+        query_index: int,
+        paths: Sequence[Any | None],
+        labels: Sequence[str] | None = None,
+    ) -> None:
+        """Each swarm robot's current best behaviour in the arena, on the ``query`` timeline.
+
+        For a swarm whose robots are learners (``swarm run``), not bodies stepped in one world:
+        robot ``i`` is drawn by the demonstration of its current best controller. Its tracks go
+        to ``world/best`` (line strips in robot ``i``'s colour) and the end of its first track
+        to ``world/best/ends`` (a labelled disc), where its query links
+        (``log_query_link(i, ...)``) start. Call it again when a best changes.
+
+        Args:
+            query_index: the query counter.
+            paths: per robot, ``(m, T, 2)`` or ``(m, T, 3)`` tracks (the ``m`` simulated robots
+                of its best's demonstration; x, y [m], heading ignored), or None (no best yet:
+                not drawn, and its links are not drawn either).
+            labels: per robot, the disc's label (default ``robot_<i>``); a label then locates
+                robot ``i`` for the query links as ``robot_<i>`` does.
+        """
+        q = _index("query_index", query_index)
+        n = len(paths)
+        if labels is not None and len(labels) != n:
+            raise ValueError(f"labels must have one entry per path ({n}), got {len(labels)}")
+        ends = np.full((n, 2), np.nan)
+        strips: list[np.ndarray] = []
+        colors: list[np.ndarray] = []
+        palette = robot_colors(n)
+        for i, path in enumerate(paths):
+            if path is None:
+                continue
+            a = np.asarray(path, dtype=np.float64)
+            if a.ndim != 3 or a.shape[2] not in (2, 3) or a.shape[1] < 1 or a.shape[0] < 1:
+                raise ValueError(
+                    f"paths[{i}] must have shape (m, T, 2) or (m, T, 3), got {a.shape}"
+                )
+            if not np.isfinite(a[:, :, :2]).all():
+                raise ValueError(f"paths[{i}] must be finite")
+            strips.append(a[:, :, :2])
+            colors.extend([palette[i]] * a.shape[0])
+            ends[i] = a[0, -1, :2]
+        drawn = np.flatnonzero(np.isfinite(ends[:, 0]))
+        names = [labels[int(i)] if labels is not None else f"robot_{i}" for i in drawn]
+        with self._lock:
+            if not self.enabled:
+                return
+            self._root("world")
+            self._query = q
+            self._time(step=self._step, query=q)
+            rec = self._rec
+            if strips:
+                rec.log(
+                    "world/best",
+                    rr.LineStrips2D(_strips(strips), colors=np.asarray(colors), radii=0.004),
+                )
+            else:
+                rec.log("world/best", rr.LineStrips2D(_strips(np.zeros((0, 2, 2)))))
+            rec.log(
+                "world/best/ends",
+                rr.Points2D(
+                    ends[drawn],
+                    radii=ROBOT_RADIUS,
+                    colors=palette[drawn],
+                    labels=names,
+                    show_labels=True,
+                ),
+            )
+            self._positions = ends
+            if labels is not None:
+                self._labels = {str(lab): i for i, lab in enumerate(labels)}
+                # links opened before the labels were known locate their robot now
+                self._links = {k: self._robot_index(k[0]) for k in self._links}
+            if self._links:
+                self._log_links()
+
     def log_event(self, text: str, level: str = "INFO") -> None:
         """A line in ``log/queries`` at the last logged step and query."""
         with self._lock:
@@ -856,6 +934,8 @@ class Viz:
             self._rec.log("log/queries", rr.TextLog(str(text), level=level))
 
     def _robot_index(self, r: str) -> int | None:
+        if r in self._labels:
+            return self._labels[r]
         m = _ROBOT_NAME.match(r)
         return int(m.group(1)) if m else None
 
@@ -893,6 +973,8 @@ class Viz:
         segs = []
         for (_, t), i in self._links.items():
             if i is None or self._positions is None or i >= len(self._positions):
+                continue
+            if not np.isfinite(self._positions[i]).all():  # a learner with no best yet
                 continue
             segs.append([self._positions[i], txy[self._teachers.index(t)]])
         arr = np.asarray(segs, dtype=np.float64).reshape(-1, 2, 2)

@@ -2,8 +2,10 @@
 
 `RunObserver` is an ``on_step`` callback of `swarm.nodes.run.run_swarm`: after each loop step it
 logs, on the ``query`` timeline, each robot's hidden utility, estimated utility and answer count,
-each teacher's answers, measured error rate and the robots' competence estimates of it, and a
-robot -> teacher link for every query while it is open. It reads only what the nodes already
+each teacher's answers, measured error rate and the robots' competence estimates of it, each
+robot's current best behaviour in the arena (the tracks of its best's demonstration, redrawn when
+a best changes; `Viz.log_best_paths`), and a robot -> teacher link, from where that behaviour
+ends, for every query while it is open. It reads only what the nodes already
 computed (the metrics rows of accepted answers and the nodes' open queries).
 """
 
@@ -35,6 +37,7 @@ class RunObserver:
         self._open: set[tuple[str, str]] = set()
         self._answers: dict[str, int] = {}
         self._q = 0
+        self._bests: list[int] = []  # id() of each robot's best when last drawn
 
     def __call__(self, host: RobotHost, report: StepReport) -> None:
         v = self.viz
@@ -57,6 +60,14 @@ class RunObserver:
                 self._answers[teacher],
                 _finite(row.get("teacher_error_rate")),
                 competence,
+            )
+        bests = [n.brain.best for n in host.robots]
+        if [id(b) for b in bests] != self._bests:
+            self._bests = [id(b) for b in bests]
+            v.log_best_paths(
+                self._q,
+                [None if b is None else b.demo.tracks for b in bests],
+                labels=[n.robot_id for n in host.robots],
             )
         now_open = {(n.robot_id, q.teacher) for n in host.robots for q in n.open.values()}
         for robot, teacher in sorted(now_open - self._open):

@@ -329,6 +329,16 @@ def test_run_observer_records_learning_teachers_and_links(tmp_path):
     assert any(p.startswith("/world/links") for p in rows)
     # links were open while queries were out, and all closed at the end
     assert max(seen_open) >= 1 and seen_open[-1] == 0
+    # each robot is drawn where its best behaviour ends, and links start there (they were
+    # logged but never drawn before the robots had a place in the arena)
+    strips = {"/world/links": [], "/world/best/ends": []}
+    for c in chunks:
+        if c.entity_path in strips and not c.is_static:
+            data = c.to_record_batch().to_pydict()
+            col = "LineStrips2D:strips" if c.entity_path == "/world/links" else "Points2D:labels"
+            strips[c.entity_path].extend(data[col])
+    assert any(len(s) >= 1 for s in strips["/world/links"])
+    assert {lab for labels in strips["/world/best/ends"] for lab in labels} == {"r0", "r1", "r2"}
 
 
 @pytest.mark.timeout(90)

@@ -234,6 +234,38 @@ def test_zone_visits_colour_occupied_visited_and_never(tmp_path):
     assert r1["Boxes2D:labels"] == ["visited"] + ["never visited"] * 3 + ["2 here"]
 
 
+def test_best_paths_place_learner_robots_and_their_query_links(tmp_path):
+    """A swarm of learners (swarm run): robot i is drawn by its best's tracks; its links start
+    where its first track ends, found by its label; a robot with no best draws no link."""
+    path = tmp_path / "b.rrd"
+    r0 = np.array([[[0.1, 0.1, 0.0], [0.2, 0.1, 0.0], [0.3, 0.2, 0.0]]])  # 1 body, 3 rows
+    r2 = np.array([[[0.5, 0.5], [0.6, 0.6]], [[0.4, 0.4], [0.4, 0.3]]])  # 2 bodies, x/y only
+    with Viz.open("save", path=path) as viz:
+        viz.log_arena(scenarios.get("arena"))  # bounds [0, 1]^2
+        viz.log_query_link("r0", "alice", True, query_index=1)  # before any best is drawn
+        viz.log_query_link("r1", "alice", True)
+        viz.log_best_paths(2, [r0, None, r2], labels=["r0", "r1", "r2"])
+        viz.log_query_link("r2", "bob", True)  # a second teacher: markers at y 0.75, 0.25
+        with pytest.raises(ValueError, match=re.escape("paths[0] must have shape")):
+            viz.log_best_paths(3, [np.zeros((3, 2))])
+        with pytest.raises(ValueError, match="one entry per path"):
+            viz.log_best_paths(3, [r0], labels=["r0", "r1"])
+    _, temporal = read(path)
+    (best,) = temporal["/world/best"]
+    assert best["query"] == 2 and len(best["LineStrips2D:strips"]) == 3
+    np.testing.assert_allclose(best["LineStrips2D:strips"][0], r0[0, :, :2])
+    np.testing.assert_allclose(best["LineStrips2D:strips"][2], r2[1])
+    (ends,) = temporal["/world/best/ends"]
+    np.testing.assert_allclose(ends["Points2D:positions"], [[0.3, 0.2], [0.6, 0.6]])
+    assert ends["Points2D:labels"] == ["r0", "r2"]
+    links = [r["LineStrips2D:strips"] for r in temporal["/world/links"]]
+    assert links[0] == links[1] == []  # r0 and r1 have no place yet
+    np.testing.assert_allclose(links[2], [[[0.3, 0.2], [1.15, 0.5]]])  # r0 -> alice
+    np.testing.assert_allclose(links[3], [[[0.3, 0.2], [1.15, 0.75]], [[0.6, 0.6], [1.15, 0.25]]])
+    texts = [r["TextLog:text"][0] for r in temporal["/log/queries"]]
+    assert texts[0] == "query 1: r0 -> alice"
+
+
 def test_query_links_follow_robots_to_the_teacher_marker(tmp_path):
     path = tmp_path / "l.rrd"
     with Viz.open("save", path=path) as viz:
