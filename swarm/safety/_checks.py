@@ -13,8 +13,11 @@ def check_int(name: str, value: object, minimum: int) -> int:
 
 
 def check_delta(delta: object) -> float:
-    """A failure probability in ``(0, 1)``."""
-    d = float(delta)  # type: ignore[arg-type]
+    """A failure probability in ``(0, 1)``: a real number (numpy ones accepted; strings and
+    bools refused, as every other number here)."""
+    if isinstance(delta, bool) or not isinstance(delta, int | float | np.integer | np.floating):
+        raise ValueError(f"delta must be a number in (0, 1), got {delta!r}")
+    d = float(delta)
     if not (0.0 < d < 1.0):
         raise ValueError(f"delta must be in (0, 1), got {delta!r}")
     return d

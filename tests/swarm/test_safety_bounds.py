@@ -237,6 +237,14 @@ def test_bound_validation_messages():
     x = np.array([0.2, 0.4, 0.6, 0.8])
     with pytest.raises(ValueError, match=re.escape("delta must be in (0, 1), got 1.0")):
         student_t_lower_bound(x, 1.0)
+    for bad in ("0.1", True, None):  # a string was parsed by float(), True taken as 1
+        with pytest.raises(
+            ValueError, match=re.escape(f"delta must be a number in (0, 1), got {bad!r}")
+        ):
+            chernoff_hoeffding_lower_bound(x, bad, 0.0, 1.0)
+    assert chernoff_hoeffding_lower_bound(x, np.float32(0.25), 0.0, 1.0) == pytest.approx(
+        chernoff_hoeffding_lower_bound(x, 0.25, 0.0, 1.0)
+    )
     with pytest.raises(
         ValueError, match=re.escape("samples must lie in [a, b] = [0.0, 0.5], got [0.2, 0.8]")
     ):
