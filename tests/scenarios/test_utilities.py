@@ -91,15 +91,51 @@ def test_docking_utility():
     assert dock.utility(demo(tr, "docking")) == pytest.approx(expected)
 
 
+def _reachable_by_sampling(sw, k: int = 53) -> np.ndarray:
+    """Brute force: a cell is reachable when one of ``k x k`` points spread over it (its edges
+    included) is a possible robot centre: in the arena, outside the obstacles, a robot radius
+    from every wall."""
+    n = int(np.ceil(sw.side / sw.cell))
+    out = np.zeros((n, n), dtype=bool)
+    u = np.linspace(0.0, 1.0, k)
+    for i in range(n):
+        for j in range(n):
+            x = np.minimum((i + u) * sw.cell, sw.side)
+            y = np.minimum((j + u) * sw.cell, sw.side)
+            p = np.stack(np.meshgrid(x, y), axis=-1).reshape(-1, 2)
+            free = segment_point_distance(sw.walls(), p).min(axis=1) >= ROBOT_RADIUS
+            free &= ~rect_contains(sw.obstacles(), p).any(axis=1)
+            out[i, j] = free.any()
+    return out
+
+
+@pytest.mark.parametrize("n_robots, cell", [(2, 0.13), (20, 0.1)])
+def test_swarm_reachable_cells_match_sampling(n_robots, cell):
+    sw = scenarios.get("swarm", n_robots=n_robots, cell=cell)
+    reach = sw.reachable_cells
+    np.testing.assert_array_equal(reach, _reachable_by_sampling(sw))
+    assert 0 < (~reach).sum() < reach.size
+    if n_robots == 20:  # side 1.732: the last row and column are 3.2 cm wide, under a radius
+        assert not reach[-1].any() and not reach[:, -1].any() and reach[:-1, :-1].sum() > 270
+
+
 def test_swarm_coverage_and_aggregation():
     sw = scenarios.get("swarm", n_robots=2)
-    n_cells = int(np.ceil(sw.side / sw.cell)) ** 2
+    n_cells = int(sw.reachable_cells.sum())  # side 1.5: only obstacle cells are unreachable
+    assert n_cells < int(np.ceil(sw.side / sw.cell)) ** 2
     tr = np.zeros((2, 3, 3))
     tr[0, :, :2] = [[0.05, 0.05], [0.15, 0.05], [0.15, 0.05]]
     tr[1, :, :2] = [[0.05, 0.05], [0.05, 0.05], [0.35, 0.05]]
     u = sw.utilities()
     d = demo(tr, "swarm")
     assert u["coverage"](d) == pytest.approx(3 / n_cells)
+    # every reachable cell's centre visited (by one robot, then held): coverage 1, the goal met
+    reach = np.argwhere(sw.reachable_cells)
+    full = np.zeros((2, len(reach), 3))
+    full[0, :, :2] = np.clip((reach + 0.5) * sw.cell, ROBOT_RADIUS, sw.side - ROBOT_RADIUS)
+    full[1] = full[0, :1]
+    assert u["coverage"](demo(full, "swarm")) == pytest.approx(1.0)
+    assert sw.goal_met(demo(full, "swarm"))
     # final positions 0.2 apart: mean distance to centroid 0.1
     assert u["aggregation"](d) == pytest.approx(1 - 0.1 / (sw.side / 2))
 
