@@ -41,8 +41,13 @@ class Arena(Scenario):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (0 < self.zone_side < self.side / 2):
-            raise ValueError(f"zone_side must be in (0, side/2), got {self.zone_side}")
+        # the centre zone starts at (side - zone_side) / 2: beyond side / 3 it overlaps the
+        # corner zones, where the zone sensor reports one zone and the utility counts both
+        if not (0 < self.zone_side <= self.side / 3):
+            raise ValueError(
+                f"zone_side must be in (0, side/3] = (0, {self.side / 3:g}] (larger ones overlap "
+                f"the centre zone with the corner zones), got {self.zone_side}"
+            )
         if not (1 <= self.goal_zones <= 5):
             raise ValueError(f"goal_zones must be in [1, 5], got {self.goal_zones}")
 

@@ -37,6 +37,15 @@ class Docking(Scenario):
     dock_distance: float = 2 * ROBOT_RADIUS + 0.015
     """Centre-to-centre distance that counts as docked [m]."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        lo, hi = ROBOT_RADIUS, self.side - ROBOT_RADIUS
+        if len(self.target) != 2 or not all(lo <= v <= hi for v in self.target):
+            raise ValueError(
+                f"target must be a point (x, y) whose static robot fits in the arena, each in "
+                f"[{lo:g}, {hi:g}] m, got {self.target!r}"
+            )
+
     def bounds(self) -> tuple[float, float, float, float]:
         return (0.0, 0.0, self.side, self.side)
 

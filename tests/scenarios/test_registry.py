@@ -68,6 +68,28 @@ def test_camera_range_must_be_positive_and_finite(bad):
     assert scenarios.get("docking", camera_range=2).camera_range == 2.0
 
 
+@pytest.mark.parametrize("bad", [(0.5, 1.0), (-0.2, 0.5), (0.5, float("nan"))])
+def test_docking_target_must_fit_in_the_arena(bad):
+    # (0.5, 1.0) put the static robot half into the wall and (-0.2, 0.5) outside the arena:
+    # docking could never happen, without an error
+    with pytest.raises(ValueError, match=re.escape("target must be a point (x, y) whose static")):
+        scenarios.get("docking", target=bad)
+    assert scenarios.get("docking", target=(0.035, 0.965)).target == (0.035, 0.965)
+
+
+def test_arena_zones_may_not_overlap():
+    # zone_side 0.4 on the 1 m arena put the centre zone [0.3, 0.7] over the corner zones
+    # [0, 0.4]: the zone sensor reported one zone where the utility counted two
+    with pytest.raises(ValueError, match=re.escape("zone_side must be in (0, side/3]")):
+        scenarios.get("arena", zone_side=0.4)
+    z = scenarios.get("arena", zone_side=1 / 3).zones()  # the largest: zones touch, no overlap
+    for i in range(5):
+        for j in range(i):
+            w = min(z[i, 2], z[j, 2]) - max(z[i, 0], z[j, 0])
+            h = min(z[i, 3], z[j, 3]) - max(z[i, 1], z[j, 1])
+            assert w <= 1e-12 or h <= 1e-12, (i, j)
+
+
 @pytest.mark.parametrize(
     ("option", "bad"),
     [("cell", 0.0), ("cell", -0.1), ("cell", float("nan")), ("area_per_robot", -1.0)]
@@ -102,8 +124,8 @@ def test_overrides_are_converted_where_lossless():
     assert type(maze.horizon) is int and maze.horizon == 30
     assert maze.camera is True
     assert scenarios.get("maze", dt=np.float32(0.25)).dt == 0.25
-    dock = scenarios.get("docking", target=[0.5, 1])
-    assert dock.target == (0.5, 1.0) and type(dock.target) is tuple  # a list for a tuple field
+    dock = scenarios.get("docking", target=[0.5, 0.9])
+    assert dock.target == (0.5, 0.9) and type(dock.target) is tuple  # a list for a tuple field
     assert scenarios.get("docking", target=np.array([0.25, 0.75])).target == (0.25, 0.75)
 
 
