@@ -221,7 +221,9 @@ def log_likelihood(z: Any, M: float, floor: float = DEFAULT_LIKELIHOOD_FLOOR) ->
     return _out(_log_from_lower(lo, arr < 0.0, f), z)
 
 
-def _check_floor(floor: float) -> float:
+def _check_floor(floor: object) -> float:
+    if isinstance(floor, bool) or not isinstance(floor, int | float | np.integer | np.floating):
+        raise ValueError(f"floor must be a number in (0, 0.5], got {floor!r}")
     f = float(floor)
     if not (0.0 < f <= 0.5):
         raise ValueError(f"floor must be in (0, 0.5], got {floor!r}")
@@ -502,8 +504,13 @@ class IBPS:
         if self.n_particles < 2:
             raise ValueError(f"n_particles must be an int >= 2, got {self.n_particles!r}")
         _check_M(self.M)
-        if not (0.0 <= float(self.ess_threshold) <= 1.0):
-            raise ValueError(f"ess_threshold must be in [0, 1], got {self.ess_threshold!r}")
+        ess = self.ess_threshold
+        if (
+            isinstance(ess, bool)
+            or not isinstance(ess, int | float | np.integer | np.floating)
+            or not 0.0 <= float(ess) <= 1.0
+        ):
+            raise ValueError(f"ess_threshold must be a number in [0, 1], got {ess!r}")
         moves = self.n_rejuvenation_moves
         if isinstance(moves, bool) or not isinstance(moves, int | np.integer) or moves < 0:
             raise ValueError(f"n_rejuvenation_moves must be an int >= 0, got {moves!r}")

@@ -395,8 +395,17 @@ def test_ibps_rejects_bad_input() -> None:
     phi = np.zeros((4, 3))
     with pytest.raises(ValueError, match=re.escape("M must be a finite positive number, got 0")):
         IBPS(M=0).fit(phi, [[0, 1]])
-    with pytest.raises(ValueError, match=re.escape("ess_threshold must be in [0, 1], got 1.5")):
-        IBPS(ess_threshold=1.5).initialize(d=3)
+    for bad in (1.5, "0.5", True):  # a string was parsed by float(), True taken as 1
+        with pytest.raises(
+            ValueError, match=re.escape(f"ess_threshold must be a number in [0, 1], got {bad!r}")
+        ):
+            IBPS(ess_threshold=bad).initialize(d=3)
+    for bad in (None, "0.1", False):  # None was float()'s TypeError
+        with pytest.raises(
+            ValueError, match=re.escape(f"floor must be a number in (0, 0.5], got {bad!r}")
+        ):
+            IBPS(likelihood_floor=bad).initialize(d=3)
+    assert IBPS(ess_threshold=np.float32(0.5), likelihood_floor=np.float64(0.01)).initialize(d=3)
     with pytest.raises(ValueError, match=re.escape("prior must be one of")):
         IBPS(prior="laplace").initialize(d=3)
     with pytest.raises(ValueError, match=re.escape("n_particles must be an int >= 2, got 1")):
