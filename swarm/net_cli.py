@@ -652,7 +652,7 @@ def _cmd_teach(args: argparse.Namespace) -> int:
         scenario = args.scenario
     stop = _stop_on_signals()
     bus = _open(args)
-    node = TeacherNode(bus, args.swarm_id, teacher, scenario=scenario)
+    node = TeacherNode(bus, args.swarm_id, teacher, scenario=scenario, max_answers=args.max_answers)
     presence = RobotPresence(bus, args.swarm_id)
     clash_told = False
     try:

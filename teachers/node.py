@@ -121,6 +121,8 @@ class TeacherNode:
             teachers that answer at once: a `HumanTeacher` is refused.
         quit_event: set when a teacher quits inside a callback (``answer_in_callback``);
             None: the node's own.
+        max_answers: the teacher quits (`TeacherQuit`) at the first query after this many
+            answers, even within one `poll` or one batch (None: no limit).
 
     Raises:
         ValueError: ``teacher`` is not a `Teacher`, an id is invalid, or
@@ -145,6 +147,7 @@ class TeacherNode:
         clock: Callable[[], float] = time.time,
         answer_in_callback: bool = False,
         quit_event: threading.Event | None = None,
+        max_answers: int | None = None,
     ) -> None:
         if not isinstance(teacher, Teacher):
             raise ValueError(f"teacher must be a Teacher, got {type(teacher).__name__}")
@@ -162,6 +165,11 @@ class TeacherNode:
         self.own_inbox = inbox is None
         self.inbox: queue.SimpleQueue[InboxItem] = queue.SimpleQueue() if inbox is None else inbox
         self.clock = clock
+        if max_answers is not None and (
+            isinstance(max_answers, bool) or not isinstance(max_answers, int) or max_answers < 1
+        ):
+            raise ValueError(f"max_answers must be an integer >= 1 or None, got {max_answers!r}")
+        self.max_answers = max_answers
         self.answered = 0
         self.answered_by_robot: dict[str, int] = {}
         self.rejected: dict[str, int] = {}
@@ -251,7 +259,10 @@ class TeacherNode:
         )
 
     def run(self, stop: threading.Event, max_answers: int | None = None) -> None:
-        """`poll` until ``stop`` is set, the teacher quits, or ``max_answers`` were sent."""
+        """`poll` until ``stop`` is set, the teacher quits, or ``max_answers`` were sent (given:
+        it replaces the node's own ``max_answers``, so no poll answers more)."""
+        if max_answers is not None:
+            self.max_answers = max_answers
         try:
             while not stop.is_set():
                 self.poll(0.1)
@@ -336,6 +347,8 @@ class TeacherNode:
         except ProtocolError as err:
             self._reject(q.robot, str(err))
             return None
+        if self.max_answers is not None and self.answered >= self.max_answers:
+            raise TeacherQuit(f"{self.teacher_id} gave its {self.max_answers} answers")
         self._remember(q.robot, q.query_id)
         try:
             raw = self.teacher.judge(msg_to_demo(q.a, q.scenario), msg_to_demo(q.b, q.scenario))

@@ -336,6 +336,42 @@ def test_mutated_query_batches_never_crash_and_every_query_is_counted(net, data)
     assert net.teacher_bus.callback_errors == 0 and net.robot_bus.callback_errors == 0
 
 
+@pytest.mark.parametrize("in_callback", [False, True])
+def test_max_answers_holds_within_one_poll_and_one_batch(in_callback):
+    """Five queries and a batch of two queued before one poll, a budget of 3: three answers
+    are sent (the batch's first verdict included), then the teacher quits; before, a poll
+    answered everything queued and the budget was checked only after it."""
+    hub = InMemoryHub()
+    tb, rb = InMemoryBus(hub), InMemoryBus(hub)
+    got: list[str] = []
+
+    def on_answer(k: str, p: bytes) -> None:
+        m = decode(p, (Answer, AnswerBatch))
+        got.extend(a.query_id for a in (m.answers if isinstance(m, AnswerBatch) else [m]))
+
+    rb.subscribe("swarm/s1/answer/r1/*", on_answer)
+    oracle = SimulatedTeacher("alice", ARENA.utility, Oracle(), seed=0)
+    node = TeacherNode(
+        tb, S, oracle, clock=lambda: 1001.0, max_answers=3, answer_in_callback=in_callback
+    ).start()
+    try:
+        for i in range(2):
+            rb.publish(keys.query(S, "alice", "r1"), encode(query(qid=f"q0-{i}")))
+        rb.publish(
+            keys.query(S, "alice", "r1"), encode(batch(query(qid="q0-2"), query(qid="q0-3")))
+        )
+        rb.publish(keys.query(S, "alice", "r1"), encode(query(qid="q0-4")))
+        with pytest.raises(TeacherQuit, match="alice gave its 3 answers"):
+            node.poll(0)
+        assert got == ["q0-0", "q0-1", "q0-2"] and node.answered == 3
+    finally:
+        node.stop()
+        tb.close()
+        rb.close()
+    with pytest.raises(ValueError, match=re.escape("max_answers must be an integer >= 1 or None")):
+        TeacherNode(tb, S, oracle, max_answers=0)
+
+
 def test_a_teacher_quitting_mid_batch_still_sends_the_verdicts_it_gave():
     hub = InMemoryHub()
     tb, rb = InMemoryBus(hub), InMemoryBus(hub)
