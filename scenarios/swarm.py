@@ -8,7 +8,7 @@ Hidden utilities:
   centre. A cell is reachable when some point of it lies at least a robot radius from the walls
   and the obstacles (`reachable_cells`): the cells inside an obstacle, and the thin last row and
   column when the side is not a whole number of cells, can never be visited, and counting them
-  made the best possible coverage depend on N (0.85 at the default 20 robots, whose side is
+  made the best possible coverage depend on N (0.87 at the default 20 robots, whose side is
   1.73 m, against the goal's 0.8).
 - ``aggregation``: ``1 - mean distance to the swarm's centroid / (side / 2)`` at the last step,
   clipped to [0, 1].
@@ -98,6 +98,7 @@ class Swarm(Scenario):
             dy = np.maximum(np.maximum(y0 - y, y - y1), 0.0)
             inside = (dx[:, None] ** 2 + dy[None, :] ** 2) < r * r  # (2, 2, n, n): corners
             ok &= ~inside.all(axis=(0, 1))
+        ok.flags.writeable = False  # cached: a caller must not change the scenario's coverage
         return ok
 
     def _coverage_of(self, tracks: np.ndarray) -> float:

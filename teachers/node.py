@@ -659,6 +659,9 @@ class HumanTeacher(Teacher):
                 line = self.read("which is better? [a] [b] [=] tie [s] skip [q] quit: ")
             except EOFError:
                 raise TeacherQuit("end of input") from None
+            except UnicodeDecodeError:  # bytes the terminal's encoding cannot read: ask again
+                self.write("expected one of a, b, =, s, q; got bytes that are not text")
+                continue
             choice = line.strip().lower()
             if choice == "q":
                 raise TeacherQuit("the teacher quit")

@@ -248,14 +248,22 @@ class IBPSLearner(PreferenceLearner):
         if self.incumbent not in _INCUMBENTS:
             raise ValueError(f"incumbent must be one of {_INCUMBENTS}, got {self.incumbent!r}")
         check_count("min_answers", self.min_answers, 0)
+        real = int | float | np.integer | np.floating
         c = self.calibration
-        if isinstance(c, bool) or not isinstance(c, int | float) or not (0.0 <= c < 1.0):
+        if isinstance(c, bool) or not isinstance(c, real) or not (0.0 <= c < 1.0):
             raise ValueError(f"calibration must be a number in [0, 1), got {c!r}")
         x = self.exclude_random
         if x is not None and (
-            isinstance(x, bool) or not isinstance(x, int | float) or not (0.0 < x <= 1.0)
+            isinstance(x, bool) or not isinstance(x, real) or not (0.0 < x <= 1.0)
         ):
             raise ValueError(f"exclude_random must be None or a number in (0, 1], got {x!r}")
+        # the posterior's own settings, checked now: `_start` builds it after the reset, so a
+        # refused setting found there would have wiped the previous run
+        IBPS(
+            n_particles=self.n_particles,
+            ess_threshold=self.ess_threshold,
+            n_rejuvenation_moves=self.n_rejuvenation_moves,
+        )._check_params()
 
     def _start(self) -> None:
         d = self.problem_.descriptor_dim

@@ -12,7 +12,7 @@ computed (the metrics rows of accepted answers and the nodes' open queries).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from swarm.nodes.robot import RobotHost, StepReport
@@ -37,7 +37,7 @@ class RunObserver:
         self._open: set[tuple[str, str]] = set()
         self._answers: dict[str, int] = {}
         self._q = 0
-        self._bests: list[int] = []  # id() of each robot's best when last drawn
+        self._bests: list[Any] = []  # each robot's best when last drawn (kept: ids are reused)
 
     def __call__(self, host: RobotHost, report: StepReport) -> None:
         v = self.viz
@@ -62,8 +62,10 @@ class RunObserver:
                 competence,
             )
         bests = [n.brain.best for n in host.robots]
-        if [id(b) for b in bests] != self._bests:
-            self._bests = [id(b) for b in bests]
+        if len(bests) != len(self._bests) or any(
+            b is not old for b, old in zip(bests, self._bests, strict=False)
+        ):
+            self._bests = bests
             v.log_best_paths(
                 self._q,
                 [None if b is None else b.demo.tracks for b in bests],

@@ -264,15 +264,16 @@ class LearnerBrain:
         The answer to a calibration pair goes to the learner's ``tell_calibration`` (its
         ``a`` is the learner's first policy: no flip).
         """
-        self._observe_agreement(pair.a_phi, pair.b_phi, verdict, teacher)
         if pair.calibration_teacher is not None:
-            learner = self._calibrating(
+            learner = self._calibrating(  # refused before anything is counted
                 f"a calibration pair for {pair.calibration_teacher!r} was answered"
             )
+            self._observe_agreement(pair.a_phi, pair.b_phi, verdict, teacher)
             if pair is self._calibration:
                 self._calibration = None
             learner.tell_calibration(verdict, teacher)
             return
+        self._observe_agreement(pair.a_phi, pair.b_phi, verdict, teacher)
         self.learner.tell(flip_verdict(verdict), teacher=teacher, weight=weight)
 
     def calibration_pair(self, teachers: Sequence[str]) -> Pair | None:
@@ -523,6 +524,7 @@ class RobotNode:
         self.iteration = 0
         self.gossip_seen: set[tuple[str, str]] = set()
         self.gossip_teachers: set[str] = set()  # the teachers named by accepted gossip
+        self._status_truncated = False  # warned that the status had to be truncated
         self.n_calibrations = 0
         self.calibration_due = False
         self.status_bytes: bytes | None = None
@@ -1007,7 +1009,9 @@ class RobotNode:
         try:
             return encode(st)
         except OversizedMessage:
-            logger.warning("robot %s: status too large, its maps truncated", self.robot_id)
+            if not self._status_truncated:  # once: the status is refreshed 4 times a second
+                self._status_truncated = True
+                logger.warning("robot %s: status too large, its maps truncated", self.robot_id)
 
         def top(m: dict[str, Any]) -> dict[str, Any]:
             keep = sorted(m, key=lambda k: (-m[k], k))[:MAX_REJECTION_SENDERS]
@@ -1205,7 +1209,9 @@ class RobotHost:
         """
         report = StepReport()
         items = drain(self.inbox, timeout)
-        taken = self.clock()  # every answer that arrived before this is in ``items``
+        # arrivals up to the drain are in ``items``; one queued in the microseconds between the
+        # drain's last get and this clock read may see its query closed as of now
+        taken = self.clock()
         answers: list[tuple[RobotNode, StoredEvent, Pair]] = []
         gossips: list[tuple[RobotNode, StoredEvent]] = []
         for what, node, key, payload, arrived in items:

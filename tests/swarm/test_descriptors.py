@@ -227,4 +227,11 @@ def test_a_codebook_cached_by_an_older_simulator_is_not_reused(maze_book):
     got = codebook_for(maze, seed=0, rollouts=8)
     np.testing.assert_array_equal(got.centroids, maze_book.centroids)
     assert not np.allclose(got.centroids, 0.0)
+    # and the cache still works, under the key that names the simulator version
+    from swarm.descriptors import _SIMULATOR_VERSION
+
+    new_key = f"{_SIMULATOR_VERSION}|{old_key}"
+    new = cache_dir() / "codebooks" / f"maze-{hashlib.sha1(new_key.encode()).hexdigest()[:16]}.npz"
+    assert new.exists() and _SIMULATOR_VERSION == "sim2"
+    np.testing.assert_array_equal(Codebook.load(new).centroids, got.centroids)
     old.unlink()

@@ -405,7 +405,9 @@ def test_ibps_rejects_bad_input() -> None:
             ValueError, match=re.escape(f"floor must be a number in (0, 0.5], got {bad!r}")
         ):
             IBPS(likelihood_floor=bad).initialize(d=3)
-    assert IBPS(ess_threshold=np.float32(0.5), likelihood_floor=np.float64(0.01)).initialize(d=3)
+    ok = IBPS(ess_threshold=np.float32(0.5), likelihood_floor=np.float64(0.01)).initialize(d=3)
+    assert ok.particles_.shape[1] == 3 and float(ok.ess_threshold) == 0.5
+    assert float(ok.likelihood_floor) == 0.01
     with pytest.raises(ValueError, match=re.escape("prior must be one of")):
         IBPS(prior="laplace").initialize(d=3)
     with pytest.raises(ValueError, match=re.escape("n_particles must be an int >= 2, got 1")):

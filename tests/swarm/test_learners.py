@@ -14,6 +14,7 @@ from swarm.cli import main
 from swarm.learners.april import APRIL, PPL
 from swarm.learners.baselines import ExpertOnly, NoveltySearch, RandomQueries
 from swarm.learners.harness import LEARNERS, learn, make_learner, make_teacher
+from swarm.learners.ibps_learner import IBPSLearner
 from swarm.learners.problem import PolicySearchProblem
 
 FAST = {"popsize": 4, "generations": 1}
@@ -93,6 +94,31 @@ def test_a_refused_start_keeps_the_previous_run(problem):
         lrn.start(problem, np.random.default_rng(1))
     assert lrn.n_queries_ == 1 and len(lrn.archive_) == 2 and lrn.best_ is a
     assert lrn.archive_.constraints.tolist() == [[1, 0]]
+
+
+@pytest.mark.parametrize(
+    ("param", "bad", "message"),
+    [
+        ("ess_threshold", 1.5, "ess_threshold must be a number in [0, 1], got 1.5"),
+        ("n_particles", 1, "n_particles must be an int >= 2, got 1"),
+        ("n_rejuvenation_moves", -1, "n_rejuvenation_moves must be an int >= 0, got -1"),
+    ],
+)
+def test_a_refused_ibps_restart_keeps_the_previous_run(problem, param, bad, message):
+    # the posterior's settings were checked only when _start built it, after the reset
+    lrn = IBPSLearner(n_particles=200, popsize=4, generations=1)
+    lrn.start(problem, np.random.default_rng(0))
+    lrn.next_query()
+    lrn.tell("a")
+    best = lrn.best_
+    setattr(lrn, param, bad)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        lrn.start(problem, np.random.default_rng(1))
+    assert lrn.n_queries_ == 1 and len(lrn.archive_) == 2 and lrn.best_ is best
+    setattr(lrn, param, 0.5 if param == "ess_threshold" else 3 if param != "n_particles" else 200)
+    lrn.calibration = np.float32(0.25)  # numpy numbers, as for every other setting
+    lrn.exclude_random = np.float64(0.9)
+    assert lrn.start(problem, np.random.default_rng(1)).n_queries_ == 0
 
 
 def test_expert_only_one_fifth_rule(problem):

@@ -265,6 +265,7 @@ def test_a_calibration_pair_told_to_a_learner_without_calibration_fails_clearly(
     with pytest.raises(ValueError, match="for 'alice' was answered but learner 'april' has no"):
         brain.tell(pair, "a", "alice")
     assert len(learner.archive_.constraints) == 0  # nothing was recorded
+    assert brain.competence() == {}  # nor counted towards alice's agreement
 
 
 def test_an_archive_written_before_the_calibration_column_opens_and_reads(tmp_path):

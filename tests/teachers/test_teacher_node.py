@@ -216,6 +216,21 @@ def test_human_teacher_reads_keys_until_a_valid_one():
         human.judge(a, b)
 
 
+def test_human_teacher_asks_again_after_bytes_that_are_not_text():
+    # input() raises UnicodeDecodeError (a ValueError) on such bytes; the node would have
+    # refused the query as one that "cannot be judged", with nothing said to the person
+    lines = iter([b"\xff".decode, "a"])
+
+    def read(prompt):
+        line = next(lines)
+        return line if isinstance(line, str) else line()
+
+    written = []
+    human = HumanTeacher("ann", read=read, write=written.append)
+    assert human.judge(msg_to_demo(GOOD, "arena"), msg_to_demo(BAD, "arena")) == "a"
+    assert "expected one of a, b, =, s, q; got bytes that are not text" in written
+
+
 def test_human_teacher_quits_at_end_of_input_and_survives_a_broken_viewer():
     def eof(prompt):
         raise EOFError
