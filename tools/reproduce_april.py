@@ -460,6 +460,18 @@ def main(args: Args) -> list[dict]:
     return rows
 
 
+_SETTINGS = (
+    "queries",
+    "descriptor",
+    "descriptor_dim",
+    "occupancy_bins",
+    "occupancy_smooth",
+    "scenario_overrides",
+    "learner_params",
+)
+"""The run fields that must agree within a pooled arm (`pool`)."""
+
+
 def pool(dirs: list[str | Path]) -> list[dict]:
     """Summarize the ``runs.jsonl`` of several reproductions as one table (nothing is run).
 
@@ -468,10 +480,14 @@ def pool(dirs: list[str | Path]) -> list[dict]:
     directory only.
 
     Raises:
-        ValueError: a directory without ``runs.jsonl``, or a run present in two directories.
+        ValueError: a directory without ``runs.jsonl``, a run present in two directories, or
+            one arm (scenario, learner, teacher) whose runs differ in a setting (`_SETTINGS`:
+            the budget, which sets the censoring, the descriptor, the scenario overrides, the
+            learner's parameters): such runs are not one arm.
     """
     results: list[dict] = []
     where: dict[tuple, Path] = {}
+    settings: dict[tuple, tuple[str, Path]] = {}
     for d in map(Path, dirs):
         log = d / "runs.jsonl"
         if not log.is_file():
@@ -484,6 +500,14 @@ def pool(dirs: list[str | Path]) -> list[dict]:
             if key in where:
                 raise ValueError(f"run {key} is in both {where[key]} and {d}; pool distinct runs")
             where[key] = d
+            arm = key[:3]
+            got = json.dumps({k: r.get(k) for k in _SETTINGS}, sort_keys=True)
+            seen = settings.setdefault(arm, (got, d))
+            if seen[0] != got:
+                raise ValueError(
+                    f"arm {arm} has runs of different settings: {seen[0]} in {seen[1]}, "
+                    f"{got} in {d}; pool runs of one configuration"
+                )
             results.append(r)
     rows = summarize(results)
     print_table(rows)

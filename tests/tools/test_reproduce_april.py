@@ -136,6 +136,11 @@ def test_pool_summarizes_several_directories_as_one_table(tmp_path, capsys):
         ra.pool([one, one])
     with pytest.raises(ValueError, match="a reproduction's output directory"):
         ra.pool([tmp_path / "none"])
+    # an arm run with another budget (it sets the censoring) is not the same arm
+    three = tmp_path / "three"
+    ra.main(_args(three, seeds=1, first_seed=5, learners=("random",), baseline_queries=3))
+    with pytest.raises(ValueError, match=r"has runs of different settings: .*\"queries\": 2"):
+        ra.pool([one, three])
 
 
 def test_bootstrap_median_ratios_match_the_exact_bootstrap_distribution():
