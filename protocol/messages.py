@@ -249,29 +249,29 @@ def _check_float_map(name: str, values: object, key_check: Any) -> None:
         _check_finite(f"{name}[{k!r}]", x)
 
 
-class _Message(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True, gc=False):
-    """Base of every message: the schema version ``v`` (the ``kind`` tag is per subclass).
-
-    ``gc=False``: messages are not tracked by the cyclic garbage collector (fewer objects for
-    its collections to visit). A frozen message cannot be part of a reference cycle unless one
-    of its lists or maps is mutated to contain it, which the module docstring forbids.
-
-    Each subclass spells its options out (not as a ``**`` dict) so that type checkers see
-    ``frozen=True`` and ``kw_only=True``.
-    """
-
-    v: int = SCHEMA_VERSION
-
-
-class DemonstrationMsg(
-    _Message,
-    tag="demonstration",
+class _Message(
+    msgspec.Struct,
     tag_field="kind",
     frozen=True,
     forbid_unknown_fields=True,
     kw_only=True,
     gc=False,
 ):
+    """Base of every message: the schema version ``v`` (the ``kind`` tag is per subclass).
+
+    ``gc=False``: messages are not tracked by the cyclic garbage collector (fewer objects for
+    its collections to visit). A frozen message cannot be part of a reference cycle unless one
+    of its lists or maps is mutated to contain it, which the module docstring forbids.
+
+    Subclasses inherit the other options and repeat two: ``kw_only`` (without it a subclass's
+    fields would come before ``v``, in the constructor and on the wire) and ``frozen`` (which
+    type checkers do not see inherited).
+    """
+
+    v: int = SCHEMA_VERSION
+
+
+class DemonstrationMsg(_Message, tag="demonstration", frozen=True, kw_only=True):
     """One rollout on the wire (`protocol.demonstration.Demonstration` without the arrays).
 
     Attributes:
@@ -321,15 +321,7 @@ class DemonstrationMsg(
         return len(self.tracks[0]) - 1
 
 
-class Query(
-    _Message,
-    tag="query",
-    tag_field="kind",
-    frozen=True,
-    forbid_unknown_fields=True,
-    kw_only=True,
-    gc=False,
-):
+class Query(_Message, tag="query", frozen=True, kw_only=True):
     """A robot asks one teacher to compare two of its demonstrations.
 
     Attributes:
@@ -400,15 +392,7 @@ class Query(
             )
 
 
-class Answer(
-    _Message,
-    tag="answer",
-    tag_field="kind",
-    frozen=True,
-    forbid_unknown_fields=True,
-    kw_only=True,
-    gc=False,
-):
+class Answer(_Message, tag="answer", frozen=True, kw_only=True):
     """A teacher's verdict on one query.
 
     Attributes:
@@ -450,15 +434,7 @@ class Answer(
         _check_finite("Answer.answered_at", self.answered_at)
 
 
-class Gossip(
-    _Message,
-    tag="gossip",
-    tag_field="kind",
-    frozen=True,
-    forbid_unknown_fields=True,
-    kw_only=True,
-    gc=False,
-):
+class Gossip(_Message, tag="gossip", frozen=True, kw_only=True):
     """One ordering constraint a robot learned, shared with the other robots.
 
     Attributes:
@@ -500,15 +476,7 @@ class Gossip(
             check_identifier("Gossip.query_id", self.query_id)
 
 
-class Status(
-    _Message,
-    tag="status",
-    tag_field="kind",
-    frozen=True,
-    forbid_unknown_fields=True,
-    kw_only=True,
-    gc=False,
-):
+class Status(_Message, tag="status", frozen=True, kw_only=True):
     """A robot's progress report, the reply of its ``status`` queryable.
 
     Attributes:
@@ -589,15 +557,7 @@ def _check_batch(
         seen.add(item.query_id)
 
 
-class QueryBatch(
-    _Message,
-    tag="query_batch",
-    tag_field="kind",
-    frozen=True,
-    forbid_unknown_fields=True,
-    kw_only=True,
-    gc=False,
-):
+class QueryBatch(_Message, tag="query_batch", frozen=True, kw_only=True):
     """Several queries of one robot to one teacher in one sample (batch extension).
 
     Put under ``query/<teacher>/<robot>`` like a `Query`; the teacher answers with one
@@ -620,15 +580,7 @@ class QueryBatch(
         _check_batch("QueryBatch", self.queries, Query, self.robot, self.teacher)
 
 
-class AnswerBatch(
-    _Message,
-    tag="answer_batch",
-    tag_field="kind",
-    frozen=True,
-    forbid_unknown_fields=True,
-    kw_only=True,
-    gc=False,
-):
+class AnswerBatch(_Message, tag="answer_batch", frozen=True, kw_only=True):
     """A teacher's answers to several queries of one robot in one sample (batch extension).
 
     Put under ``answer/<robot>/<teacher>`` like an `Answer`; the robot applies the acceptance

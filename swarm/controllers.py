@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm.checks import check_count, check_number
+
 __all__ = ["Controller"]
 
 
@@ -34,20 +36,10 @@ class Controller:
     sigma: float = 0.0
 
     def __post_init__(self) -> None:
+        # numpy numbers are numbers here; bool is not
         for name, low in (("n_inputs", 1), ("hidden", 0)):
-            v = getattr(self, name)
-            # numpy integers are integers here; bool is not
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
-            object.__setattr__(self, name, int(v))
-        s = self.sigma
-        if (
-            isinstance(s, bool)
-            or not isinstance(s, int | float | np.integer | np.floating)
-            or not (s >= 0 and math.isfinite(s))
-        ):
-            raise ValueError(f"sigma must be a finite number >= 0, got {s!r}")
-        object.__setattr__(self, "sigma", float(s))
+            object.__setattr__(self, name, check_count(name, getattr(self, name), low))
+        object.__setattr__(self, "sigma", check_number("sigma", self.sigma, strict=False))
 
     @property
     def dim(self) -> int:

@@ -22,6 +22,7 @@ import pymunk
 import pymunk.batch as pb
 
 from scenarios.base import MAX_WHEEL_SPEED, ROBOT_RADIUS, Scenario
+from swarm.checks import check_count
 
 __all__ = ["World", "AXLE_LENGTH"]
 
@@ -49,9 +50,7 @@ class World:
     """
 
     def __init__(self, scenario: Scenario, copies: int = 1) -> None:
-        if isinstance(copies, bool) or not isinstance(copies, int | np.integer) or copies < 1:
-            raise ValueError(f"copies must be an integer >= 1, got {copies!r}")
-        copies = int(copies)
+        copies = check_count("copies", copies, 1)
         self.scenario = scenario
         self.copies = copies
         self.n_per_copy = scenario.n_robots

@@ -81,6 +81,20 @@ def _segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
     return np.sqrt((diff * diff).sum(-1))
 
 
+def _crossing(
+    p: np.ndarray, u: np.ndarray, a: np.ndarray, e: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the lines ``p + t u`` and ``a + s e`` cross, row by row (all ``(R, 2)``):
+    ``(t, s, ok)``, ``ok`` False for parallel lines (their ``t``, ``s`` are meaningless)."""
+    ap = a - p
+    denom = u[:, 0] * e[:, 1] - u[:, 1] * e[:, 0]
+    ok = np.abs(denom) > 1e-15
+    safe = np.where(ok, denom, 1.0)
+    t = (ap[:, 0] * e[:, 1] - ap[:, 1] * e[:, 0]) / safe
+    s = (ap[:, 0] * u[:, 1] - ap[:, 1] * u[:, 0]) / safe
+    return t, s, ok
+
+
 def ray_distances(
     origins: np.ndarray,
     directions: np.ndarray,
@@ -140,15 +154,9 @@ def ray_distances(
         rays, seg = expand(ri, sj)
         if len(rays):
             o = origins[rays]
-            u = directions[rays]
             a = segments[seg, :2]
             e = segments[seg, 2:] - a
-            ao = a - o
-            denom = u[:, 0] * e[:, 1] - u[:, 1] * e[:, 0]
-            ok = np.abs(denom) > 1e-15
-            safe = np.where(ok, denom, 1.0)
-            t = (ao[:, 0] * e[:, 1] - ao[:, 1] * e[:, 0]) / safe
-            s = (ao[:, 0] * u[:, 1] - ao[:, 1] * u[:, 0]) / safe
+            t, s, ok = _crossing(o, directions[rays], a, e)
             # a ray through a segment's end point hits it (as pymunk's segment query does): the
             # end points are solid, so s may miss [0, 1] by rounding only
             ok &= (t >= 0) & (t <= max_range) & (s >= -_END_TOL) & (s <= 1 + _END_TOL)
@@ -158,13 +166,8 @@ def ray_distances(
             # crosses its body between centre and origin, so the ray reads 0, as it does for an
             # origin inside a disc (a ray cast from the origin alone would miss it and read clear)
             c = positions[owners[rays]]
-            v = o - c
-            cross = v[:, 0] * e[:, 1] - v[:, 1] * e[:, 0]
-            par = np.abs(cross) > 1e-15
-            safe = np.where(par, cross, 1.0)
-            tau = ((a[:, 0] - c[:, 0]) * e[:, 1] - (a[:, 1] - c[:, 1]) * e[:, 0]) / safe
-            sc = ((a[:, 0] - c[:, 0]) * v[:, 1] - (a[:, 1] - c[:, 1]) * v[:, 0]) / safe
-            inside = par & (tau >= 0) & (tau <= 1) & (sc >= -_END_TOL) & (sc <= 1 + _END_TOL)
+            tau, sc, inside = _crossing(c, o - c, a, e)
+            inside &= (tau >= 0) & (tau <= 1) & (sc >= -_END_TOL) & (sc <= 1 + _END_TOL)
             hit_rays.append(rays[inside])
             hit_t.append(np.zeros(int(inside.sum())))
     if len(discs):

@@ -351,7 +351,7 @@ class TeacherNode:
             raise TeacherQuit(f"{self.teacher_id} gave its {self.max_answers} answers")
         self._remember(q.robot, q.query_id)
         try:
-            raw = self.teacher.judge(msg_to_demo(q.a, q.scenario), msg_to_demo(q.b, q.scenario))
+            raw = self._raw_verdict(q)
         except (ValueError, ArithmeticError) as err:  # e.g. a utility not finite on this pair
             self._reject(q.robot, f"query {q.query_id!r} cannot be judged: {err}")
             return None
@@ -385,9 +385,11 @@ class TeacherNode:
 
     def judge(self, q: Query) -> Verdict:
         """The teacher's verdict on a validated query (a and b as the robot sent them)."""
-        a = msg_to_demo(q.a, q.scenario)
-        b = msg_to_demo(q.b, q.scenario)
-        return self._checked_verdict(self.teacher.judge(a, b))
+        return self._checked_verdict(self._raw_verdict(q))
+
+    def _raw_verdict(self, q: Query) -> object:
+        """What the teacher says about ``q``'s pair, not yet checked to be a verdict."""
+        return self.teacher.judge(msg_to_demo(q.a, q.scenario), msg_to_demo(q.b, q.scenario))
 
     def _checked_verdict(self, verdict: object) -> Verdict:
         """``verdict`` if it is one; a teacher that returns anything else is broken: raise."""

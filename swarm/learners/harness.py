@@ -18,6 +18,7 @@ import numpy as np
 
 import scenarios
 from scenarios.base import Scenario
+from swarm.checks import check_count
 from swarm.descriptors import Codebook
 from swarm.learners.april import APRIL, PPL
 from swarm.learners.base import PreferenceLearner
@@ -215,8 +216,7 @@ def learn(
         occupancy_bins: grid of the occupancy histogram (``PolicySearchProblem.occupancy_bins``).
         occupancy_smooth: its blur [cells] (``PolicySearchProblem.occupancy_smooth``).
     """
-    if isinstance(queries, bool) or not isinstance(queries, int) or queries < 1:
-        raise ValueError(f"queries must be an integer >= 1, got {queries!r}")
+    check_count("queries", queries, 1)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
         raise ValueError(f"seed must be an integer in [0, 2**63), got {seed!r}")
     bins = tuple(occupancy_bins)

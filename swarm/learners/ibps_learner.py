@@ -230,13 +230,7 @@ class IBPSLearner(PreferenceLearner):
         check_count("popsize", self.popsize, 2)
         check_count("generations", self.generations, 1)
         check_number("sigma0", self.sigma0)
-        M = self.M
-        if (
-            isinstance(M, bool)
-            or not isinstance(M, int | float | np.integer | np.floating)
-            or not (math.isfinite(M) and M > 0)
-        ):
-            raise ValueError(f"M must be a finite number > 0, got {self.M!r}")
+        check_number("M", self.M)
         if self.teacher_selection not in _SELECTIONS:
             raise ValueError(
                 f"teacher_selection must be one of {_SELECTIONS}, got {self.teacher_selection!r}"

@@ -92,6 +92,7 @@ from protocol.messages import (
     is_identifier,
 )
 from scenarios.base import Scenario
+from swarm.checks import check_count
 from swarm.learners.base import PreferenceLearner
 from swarm.learners.problem import Candidate
 from swarm.nodes.store import ArchiveStore, StoredEvent, answer_event
@@ -406,8 +407,7 @@ class FixedPairBrain:
     def __init__(
         self, scenario_name: str, a: DemonstrationMsg, b: DemonstrationMsg, max_open: int = 1
     ) -> None:
-        if isinstance(max_open, bool) or not isinstance(max_open, int) or max_open < 1:
-            raise ValueError(f"max_open must be an integer >= 1, got {max_open!r}")
+        check_count("max_open", max_open, 1)
         self.scenario_name = scenario_name
         self.a, self.b = a, b
         self._phi_a = np.asarray(a.descriptor, dtype=np.float64)
@@ -494,8 +494,7 @@ class RobotNode:
         seed: int = 0,
     ) -> None:
         keys.alive_robot(swarm_id, robot_id)  # validates both
-        if isinstance(max_queries, bool) or not isinstance(max_queries, int) or max_queries < 0:
-            raise ValueError(f"max_queries must be an integer >= 0, got {max_queries!r}")
+        check_count("max_queries", max_queries, 0)
         if not (
             isinstance(deadline_s, int | float)
             and not isinstance(deadline_s, bool)

@@ -41,6 +41,7 @@ import numpy as np
 import scenarios
 from protocol.bus import Bus
 from protocol.messages import is_identifier
+from swarm.checks import check_count
 from swarm.learners.base import check_descriptor_for
 from swarm.learners.harness import LEARNERS, make_learner, make_teacher
 from swarm.learners.problem import PolicySearchProblem, check_descriptor
@@ -109,9 +110,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         for name in ("robots", "queries"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            check_count(name, getattr(self, name), 1)
         if self.learner not in LEARNERS:
             raise ValueError(
                 f"unknown learner {self.learner!r}; expected one of {sorted(LEARNERS)}"
