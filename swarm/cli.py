@@ -129,6 +129,20 @@ def _add_learn(sub) -> None:
         "--learner-params", type=key_values, default={}, help="k=v,... hyperparameters, e.g. C=100"
     )
     p.add_argument("--set", type=key_values, default={}, help=SET_HELP)
+    p.add_argument(
+        "--safe-deploy",
+        action="store_true",
+        help="also keep a deployed controller, moved toward the best only through the "
+        "safe-switch gate (sensorimotor descriptor; docs/safety_robots.md)",
+    )
+    p.add_argument(
+        "--deploy-params",
+        type=key_values,
+        default=None,
+        help="k=v,... of the safe deployment: sigma (0.5), episodes (200), steps (the "
+        "horizon), delta (0.05), bound (thomas|t), baseline (paired|upper|estimate), every (1), "
+        "select_fraction (0.5), fractions=[1,0.5,...]",
+    )
     p.add_argument("--json", action="store_true", help="last line of output: one JSON object")
     p.add_argument(
         "--out", type=Path, default=None, help="write metrics.csv and learning_curve.png here"
@@ -142,6 +156,18 @@ def _cmd_learn(args: argparse.Namespace) -> int:
 
     learner = make_learner(args.learner, **args.learner_params)  # validates before any work
     check_descriptor_args(args.descriptor, args.occupancy_smooth)
+    deployment = None
+    if args.deploy_params is not None and not args.safe_deploy:
+        raise ValueError("--deploy-params needs --safe-deploy")
+    if args.safe_deploy:
+        from swarm.safety.deploy import SafeDeployment
+
+        if args.descriptor != "sensorimotor":
+            raise ValueError(
+                "--safe-deploy needs --descriptor sensorimotor (its utility is a sum of per-step "
+                f"rewards), got --descriptor {args.descriptor}"
+            )
+        deployment = SafeDeployment.from_params(args.deploy_params or {})
     show = not args.json and sys.stderr.isatty()
     scenario = __import__("scenarios").get(args.scenario, **args.set)
     if args.out is not None and args.out.exists() and not args.out.is_dir():
@@ -179,6 +205,7 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         progress=progress,
         descriptor=args.descriptor,
         occupancy_smooth=args.occupancy_smooth,
+        deployment=deployment,
     )
     if show:
         print(file=sys.stderr)
@@ -203,6 +230,12 @@ def _cmd_learn(args: argparse.Namespace) -> int:
             + f"teacher error rate {err:.2f}, {res.seconds:.1f} s "
             f"({res.rollout_seconds / max(res.seconds, 1e-9):.0%} in rollouts)"
         )
+        if res.deploy_params is not None:
+            print(
+                f"deployed controller: {res.deploy_switches} certified switches in "
+                f"{sum(r['considered'] for r in res.deploy_records)} decisions, final utility "
+                f"{res.deployed_true_utility[-1]:.3f} (the best's {res.true_utility[-1]:.3f})"
+            )
     return 0
 
 
@@ -217,7 +250,11 @@ def _write_learn_outputs(out: Path, res) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    ax.plot(range(1, len(res.true_utility) + 1), res.true_utility, marker=".")
+    ax.plot(range(1, len(res.true_utility) + 1), res.true_utility, marker=".", label="best")
+    if res.deployed_true_utility:
+        xs = range(1, len(res.deployed_true_utility) + 1)
+        ax.plot(xs, res.deployed_true_utility, marker=".", label="deployed (safe switches)")
+        ax.legend(fontsize=8)
     ax.set_xlabel("queries")
     ax.set_ylabel("hidden utility of current best")
     ax.set_title(f"{res.learner} / {res.teacher} on {res.scenario} (seed {res.seed})")

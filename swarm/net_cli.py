@@ -71,6 +71,8 @@ _RUN_DEFAULTS = {
     "descriptor": "sensorimotor",
     "occupancy_smooth": 0.0,
     "swarm_id": "s0",
+    "safe_deploy": False,
+    "deploy_params": None,
 }
 
 #: `swarm robots` flags that parse to None, so that ``--ids`` with either is refused
@@ -94,6 +96,8 @@ _RUN_FIELDS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "set": ("scenario_overrides", dict),
     "deadline": ("deadline_s", float),
     "no_gossip": ("gossip", lambda v: not v),
+    "safe_deploy": ("safe_deploy", lambda v: {} if v else None),
+    "deploy_params": ("safe_deploy", dict),
 }
 
 
@@ -117,6 +121,19 @@ def _add_learning(p: argparse.ArgumentParser) -> None:
     p.add_argument("--deadline", type=positive_float, default=30.0, help="answer deadline [s]")
     p.add_argument("--no-gossip", action="store_true", help="robots do not share constraints")
     add_descriptor_args(p, "the robots'")
+    p.add_argument(
+        "--safe-deploy",
+        action="store_true",
+        default=None,
+        help="each robot also keeps a deployed controller, moved toward its best only through "
+        "the safe-switch gate (sensorimotor descriptor; docs/safety_robots.md)",
+    )
+    p.add_argument(
+        "--deploy-params",
+        type=_params,
+        default=None,
+        help="k=v,... of the safe deployment (see `swarm learn --help`)",
+    )
 
 
 def register(subparsers: Any) -> None:
@@ -256,6 +273,8 @@ def _run_config(args: argparse.Namespace, *, robots: int, teachers: list[str], *
     from swarm.nodes.run import RunConfig
 
     check_descriptor_args(args.descriptor, args.occupancy_smooth)
+    if args.deploy_params is not None and not args.safe_deploy:
+        raise ValueError("--deploy-params needs --safe-deploy")
 
     return RunConfig(
         scenario=args.scenario,
@@ -271,6 +290,7 @@ def _run_config(args: argparse.Namespace, *, robots: int, teachers: list[str], *
         gossip=not args.no_gossip,
         descriptor=args.descriptor,
         occupancy_smooth=args.occupancy_smooth,
+        safe_deploy=(args.deploy_params or {}) if args.safe_deploy else None,
         **extra,
     )
 
@@ -355,6 +375,13 @@ def _summary_text(summary: RunSummary) -> str:
         f"  hidden utility of each robot's best: {utility or 'none'}",
         f"  queries to goal: {goals or 'none'} (reached by {reached} of {len(robots)})",
     ]
+    if summary.deployed:
+        deployed = ", ".join(
+            f"{r} {summary.deployed[r][0]:.3g} ({summary.deployed[r][1]} switches)"
+            for r in robots
+            if r in summary.deployed
+        )
+        lines.append(f"  hidden utility of each robot's deployed controller: {deployed}")
     return "\n".join(lines)
 
 

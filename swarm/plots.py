@@ -18,6 +18,9 @@ column                   meaning
 ``estimated_utility``    the robot's own estimate of it (empty or ``nan``: none)
 ``goal_met``             1 if the current best meets the scenario's goal, else 0
 ``teacher_error_rate``   measured fraction of wrong answers of the teacher so far (or nan)
+``deployed_true_utility`` optional: hidden utility of the controller the robot has
+                         deployed after that query, with a safe deployment
+                         (``swarm.safety.deploy``; ``--safe-deploy``)
 ``competence:<id>``      optional, any number of them: the robot's estimate of teacher
                          ``<id>``'s competence (e.g. estimated delta or P(correct))
 =======================  =================================================================
@@ -45,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "OPTIONAL_COLUMNS",
     "REQUIRED_COLUMNS",
     "Curve",
     "curves",
@@ -67,6 +71,8 @@ REQUIRED_COLUMNS = (
     "goal_met",
     "teacher_error_rate",
 )
+#: Columns a ``metrics.csv`` may have after the required ones, in this order (floats).
+OPTIONAL_COLUMNS = ("deployed_true_utility",)
 COMPETENCE_PREFIX = "competence:"
 _FLOAT_COLUMNS = ("true_utility", "estimated_utility", "teacher_error_rate")
 _INT_COLUMNS = ("seed", "query")
@@ -117,7 +123,7 @@ def _normalize(row: Mapping[str, object], where: str) -> dict:
         out[c] = _float(row[c], c, where)
     out["goal_met"] = _bool(row["goal_met"], "goal_met", where)
     for c, v in row.items():
-        if c.startswith(COMPETENCE_PREFIX):
+        if c.startswith(COMPETENCE_PREFIX) or c in OPTIONAL_COLUMNS:
             out[c] = _float(v, c, where)
     return out
 
@@ -127,11 +133,17 @@ def _check_columns(columns: Iterable[str], where: str) -> list[str]:
     missing = [c for c in REQUIRED_COLUMNS if c not in cols]
     if missing:
         raise ValueError(f"{where}: missing column(s) {missing}; expected {list(REQUIRED_COLUMNS)}")
-    unknown = [c for c in cols if c not in REQUIRED_COLUMNS and not c.startswith(COMPETENCE_PREFIX)]
+    unknown = [
+        c
+        for c in cols
+        if c not in REQUIRED_COLUMNS
+        and c not in OPTIONAL_COLUMNS
+        and not c.startswith(COMPETENCE_PREFIX)
+    ]
     if unknown:
         raise ValueError(
-            f"{where}: unknown column(s) {unknown}; extra columns must be named "
-            f"'{COMPETENCE_PREFIX}<teacher_id>'"
+            f"{where}: unknown column(s) {unknown}; extra columns must be one of "
+            f"{list(OPTIONAL_COLUMNS)} or named '{COMPETENCE_PREFIX}<teacher_id>'"
         )
     bad = [c for c in cols if c == COMPETENCE_PREFIX]
     if bad:
@@ -144,21 +156,24 @@ def _check_columns(columns: Iterable[str], where: str) -> list[str]:
 def write_metrics_csv(rows: Sequence[Mapping[str, object]], path: str | Path) -> Path:
     """Write ``rows`` (dicts with the columns of the module docstring) as ``metrics.csv``.
 
-    Columns are the required ones in order, then the ``competence:<id>`` columns of any row,
-    sorted; a row without one of them leaves the cell empty. NaN is written as an empty cell,
+    Columns are the required ones in order, then the optional ones any row has (in
+    `OPTIONAL_COLUMNS` order), then the ``competence:<id>`` columns of any row, sorted; a row
+    without one of them leaves the cell empty. NaN is written as an empty cell,
     ``goal_met`` as 0/1, floats with ``repr`` (they read back exactly).
 
     Raises:
         ValueError: on a row missing a required column, an unknown column, or a bad value.
     """
     extra: set[str] = set()
+    optional: set[str] = set()
     clean = []
     for i, row in enumerate(rows):
         where = f"row {i}"
         _check_columns(list(row), where)
         extra.update(c for c in row if c.startswith(COMPETENCE_PREFIX))
+        optional.update(c for c in row if c in OPTIONAL_COLUMNS)
         clean.append(_normalize(row, where))
-    header = list(REQUIRED_COLUMNS) + sorted(extra)
+    header = list(REQUIRED_COLUMNS) + [c for c in OPTIONAL_COLUMNS if c in optional] + sorted(extra)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
 

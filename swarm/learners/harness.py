@@ -13,6 +13,7 @@ import re
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from swarm.learners.baselines import ExpertOnly, NoveltySearch, RandomQueries
 from swarm.learners.ibps_learner import IBPSLearner
 from swarm.learners.problem import PolicySearchProblem
 from teachers import SimulatedTeacher, parse_teacher_spec
+
+if TYPE_CHECKING:
+    from swarm.safety.deploy import SafeDeployment
 
 __all__ = ["LEARNERS", "LearnResult", "learn", "make_learner", "make_teacher", "register_learner"]
 
@@ -136,9 +140,25 @@ class LearnResult:
     """its dimension d (the controller's D weights for ``parametric``)"""
     occupancy_smooth: float = 0.0
     """the occupancy histogram's blur [cells] (``PolicySearchProblem.occupancy_smooth``)"""
+    deployed_true_utility: list[float] = field(default_factory=list)
+    """with a safe deployment (``learn(deployment=)``): the hidden utility of the deployed
+    controller after each query, measured as ``true_utility`` is (from the fixed start, without
+    wheel noise); empty without one"""
+    deployed_goal_met: list[bool] = field(default_factory=list)
+    """whether the deployed controller meets the goal after each query (as ``goal_met``)"""
+    deploy_switches: int = 0
+    """times the deployed controller changed"""
+    deploy_records: list[dict] = field(default_factory=list)
+    """one `swarm.safety.deploy.DeployRecord` per query, as a dict"""
+    deploy_params: dict | None = None
+    """the deployment's parameters (None: no safe deployment)"""
 
     def to_dict(self) -> dict:
         d = asdict(self)
+        d["deploy_records"] = [
+            {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
+            for r in d["deploy_records"]
+        ]
         d["teacher_error_rate_per_query"] = [
             None if math.isnan(v) else v for v in d.pop("_running_error")
         ]
@@ -178,6 +198,11 @@ class LearnResult:
             "estimated_utility": self.estimated_utility[q],
             "goal_met": int(self.goal_met[q]),
             "teacher_error_rate": error_rate,
+            **(
+                {"deployed_true_utility": self.deployed_true_utility[q]}
+                if self.deploy_params is not None
+                else {}
+            ),
         }
 
     _running_error: list[float] = field(default_factory=list, repr=False)
@@ -196,6 +221,7 @@ def learn(
     descriptor: str = "sensorimotor",
     occupancy_bins: tuple[int, int] = (8, 6),
     occupancy_smooth: float = 0.0,
+    deployment: SafeDeployment | None = None,
 ) -> LearnResult:
     """Run ``queries`` query/answer rounds of a learner against a simulated teacher.
 
@@ -215,6 +241,11 @@ def learn(
         descriptor: the behavioral descriptor (``PolicySearchProblem.descriptor``).
         occupancy_bins: grid of the occupancy histogram (``PolicySearchProblem.occupancy_bins``).
         occupancy_smooth: its blur [cells] (``PolicySearchProblem.occupancy_smooth``).
+        deployment: an unstarted `swarm.safety.deploy.SafeDeployment`: the robot also keeps a
+            deployed controller, started at the learner's first incumbent and moved toward its
+            best only through the safe-switch gate (its own generator, so the learner's run is
+            the same with or without it); ``deployed_true_utility`` and ``deploy_records``
+            report it.
     """
     check_count("queries", queries, 1)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**63:
@@ -224,6 +255,15 @@ def learn(
         raise ValueError(f"occupancy_bins must be two integers >= 1 (x, y cells), got {bins!r}")
     sc = scenarios.get(scenario)
     lrn = make_learner(learner, **(learner_params or {})) if isinstance(learner, str) else learner
+    if deployment is not None:  # refused before any rollout
+        from swarm.safety.deploy import check_deployable
+
+        check_deployable(lrn, deployment)
+        if descriptor != "sensorimotor":
+            raise ValueError(
+                "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a "
+                f"sum of per-step rewards w[c(s_t)] / T; got {descriptor!r}"
+            )
     if isinstance(teacher, SimulatedTeacher):
         own = getattr(teacher.utility, "__self__", None)
         if isinstance(own, Scenario) and own != sc:
@@ -259,12 +299,26 @@ def learn(
     res.teacher_id = sim.teacher_id
     res.descriptor, res.descriptor_dim = problem.descriptor, problem.descriptor_dim
     res.occupancy_smooth = problem.occupancy_smooth  # 0 where the blur does not act
+    if deployment is not None:
+        res.deploy_params = deployment.params()
+    deployed_truth: tuple[float, bool] | None = None
     t0 = time.perf_counter()
     for q in range(1, queries + 1):
         challenger, incumbent = lrn.next_query()
+        if deployment is not None and q == 1:
+            deployment.start(problem, incumbent.theta, np.random.default_rng([seed, 3]))
         verdict = sim.judge(challenger.demo, incumbent.demo)
         lrn.tell(verdict, teacher=sim.teacher_id)
         best = lrn._best().demo
+        if deployment is not None:
+            rec = deployment.after_answer(lrn, q)
+            res.deploy_records.append(asdict(rec))
+            if rec.deployed or deployed_truth is None:
+                demo = deployment.deployed_demo()
+                deployed_truth = (float(sc.utility(demo)), bool(sc.goal_met(demo)))
+            res.deployed_true_utility.append(deployed_truth[0])
+            res.deployed_goal_met.append(deployed_truth[1])
+            res.deploy_switches = deployment.n_switches_
         res.verdicts.append(verdict)
         res.true_utility.append(float(sc.utility(best)))
         res.estimated_utility.append(lrn.estimated_utility(best.descriptor))

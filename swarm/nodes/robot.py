@@ -99,6 +99,7 @@ from swarm.nodes.store import ArchiveStore, StoredEvent, answer_event
 
 if TYPE_CHECKING:
     from protocol.demonstration import Demonstration
+    from swarm.safety.deploy import SafeDeployment
 
 __all__ = [
     "FixedPairBrain",
@@ -466,6 +467,12 @@ class RobotNode:
         truth: the scenario with its hidden utility, for the metrics of simulated runs (the
             learner never sees it); None when unknown.
         seed: the run's seed (a metrics column).
+        deployment: an unstarted `swarm.safety.deploy.SafeDeployment` (None: none): the robot
+            also keeps a deployed controller, started at its first pair's incumbent and moved
+            toward the learner's best only through the safe-switch gate after each answer;
+            its switches go to the store (`deploy_rows`) and are restored by `restore`.
+        deployment_entropy: seeds the deployment's generator (with the number of stored
+            events, so a resumed robot draws new episodes).
 
     Attributes:
         answers: accepted answers per teacher.
@@ -492,8 +499,18 @@ class RobotNode:
         deadline_s: float = 30.0,
         truth: Scenario | None = None,
         seed: int = 0,
+        deployment: SafeDeployment | None = None,
+        deployment_entropy: Sequence[int] = (),
     ) -> None:
         keys.alive_robot(swarm_id, robot_id)  # validates both
+        if deployment is not None:
+            from swarm.safety.deploy import check_deployable
+
+            if not isinstance(brain, LearnerBrain):
+                raise ValueError(
+                    f"a safe deployment needs a learner's robot, got a {type(brain).__name__}"
+                )
+            check_deployable(brain.learner, deployment)
         check_count("max_queries", max_queries, 0)
         if not (
             isinstance(deadline_s, int | float)
@@ -534,6 +551,11 @@ class RobotNode:
         self._answer_prefix = keys.answer(swarm_id, robot_id, "x")[:-1]
         self._query_keys: dict[str, str] = {}
         self.last_error = ""
+        self.deployment = deployment
+        self._deployment_entropy = [int(x) for x in deployment_entropy]
+        self.deploy_rows: list[tuple[str, int, int, np.ndarray]] = []
+        """certified switches not yet stored: ``(robot, n, query, theta)``"""
+        self._deployed_truth: tuple[float, float] | None = None
         self._row_head: dict[str, Any] = {
             "scenario": brain.scenario_name,
             "learner": brain.name,
@@ -566,8 +588,40 @@ class RobotNode:
     def done(self) -> bool:
         return self.n_answers >= self.max_queries
 
-    def restore(self, events: Iterable[StoredEvent]) -> None:
-        """Rebuild the learner and counters from the robot's stored archive (``--resume``)."""
+    def restore(
+        self,
+        events: Iterable[StoredEvent],
+        deployments: Sequence[tuple[int, int, np.ndarray]] = (),
+    ) -> None:
+        """Rebuild the learner and counters from the robot's stored archive (``--resume``),
+        and, with a deployment, its deployed controller from the stored switches
+        (`ArchiveStore.deployments`; none: the first answer's incumbent)."""
+        events = list(events)
+        if self.deployment is not None:
+            first = next(
+                (
+                    e.a_theta
+                    for e in events
+                    if e.kind == "answer" and not e.calibration and e.a_theta is not None
+                ),
+                None,
+            )
+            if first is not None:
+                self._start_deployment(first, len(events))
+                if deployments:
+                    n, _query, theta = deployments[-1]
+                    if np.shape(theta) != first.shape:
+                        raise ValueError(
+                            f"robot {self.robot_id!r}: stored deployment {n} has "
+                            f"{np.size(theta)} weights, the robot's controller {first.size}"
+                        )
+                    self.deployment.deployed_ = np.array(theta, dtype=np.float64)
+                    self.deployment.n_switches_ = int(n)
+            elif deployments:
+                raise ValueError(
+                    f"robot {self.robot_id!r}: the archive holds deployments but no answer to "
+                    "start the deployment from"
+                )
         for ev in events:
             if ev.kind == "answer":
                 self.brain.replay(ev)
@@ -690,6 +744,8 @@ class RobotNode:
         self.calibration_due = True
         if pair is not None:
             self.brain.tell(pair, ev.verdict, ev.teacher, ev.weight)
+            if self.deployment is not None and pair.calibration_teacher is None:
+                self._deploy(pair)
         self._count_error(ev)
         self._metrics_row(ev.teacher)
         if ev.verdict == "skip" or not gossip:
@@ -705,6 +761,43 @@ class RobotNode:
             competence=float(competence),
             query_id=ev.query_id,
         )
+
+    def _start_deployment(self, theta: np.ndarray, n_events: int) -> None:
+        dep = self.deployment
+        assert dep is not None and isinstance(self.brain, LearnerBrain)
+        rng = np.random.default_rng([*self._deployment_entropy, n_events])
+        dep.start(self.brain.learner.problem_, theta, rng)
+        self._deployed_truth = None
+
+    def _deploy(self, pair: Pair) -> None:
+        """After an answer: the safe-switch gate on the learner's best (`SafeDeployment`)."""
+        dep = self.deployment
+        assert dep is not None and isinstance(self.brain, LearnerBrain)
+        if pair.a is None:
+            return
+        if not hasattr(dep, "deployed_"):  # the first pair's incumbent is the first deployed
+            self._start_deployment(pair.a.theta, 0)
+        learner = self.brain.learner
+        rec = dep.after_answer(learner, learner.n_queries_)
+        if rec.deployed:
+            self.deploy_rows.append(
+                (self.robot_id, dep.n_switches_, self.n_answers, dep.deployed_.copy())
+            )
+            self._deployed_truth = None
+
+    def deployed_truth(self) -> tuple[float, float]:
+        """``(hidden utility, goal met 0/1)`` of the deployed controller (nan, nan without a
+        started deployment or a known truth); computed once per switch."""
+        dep = self.deployment
+        if dep is None or self.truth is None or not hasattr(dep, "deployed_"):
+            return math.nan, math.nan
+        if self._deployed_truth is None:
+            demo = dep.deployed_demo()
+            self._deployed_truth = (
+                float(self.truth.utility(demo)),
+                float(bool(self.truth.goal_met(demo))),
+            )
+        return self._deployed_truth
 
     def _count_error(self, ev: StoredEvent) -> None:
         if self.truth is None or ev.a_demo is None or ev.b_demo is None:
@@ -731,6 +824,8 @@ class RobotNode:
         row["estimated_utility"] = brain.estimated_utility()
         row["goal_met"] = goal
         row["teacher_error_rate"] = errors[0] / errors[1] if errors and errors[1] else math.nan
+        if self.deployment is not None:
+            row["deployed_true_utility"] = self.deployed_truth()[0]
         competence = brain.competence()
         if competence:
             for t in sorted(competence):
@@ -996,8 +1091,23 @@ class RobotNode:
                 "gossip": float(self.n_gossip),
                 "calibrations": float(self.n_calibrations),
                 "utility_known": float(math.isfinite(est)),
+                **self._deployment_status(),
             },
         )
+
+    def _deployment_status(self) -> dict[str, float]:
+        dep = self.deployment
+        if dep is None:
+            return {}
+        started = hasattr(dep, "deployed_")
+        out = {
+            "deploy_switches": float(dep.n_switches_ if started else 0),
+            "deploy_decisions": float(dep.n_decisions_ if started else 0),
+        }
+        truth = self.deployed_truth()[0]
+        if math.isfinite(truth):  # a status number is finite: absent until known
+            out["deployed_true_utility"] = truth
+        return out
 
     def status_payload(self, now: float) -> bytes:
         """The encoded `status`; should it pass the payload limit (its maps are keyed by
@@ -1380,11 +1490,17 @@ class RobotHost:
         """Store the metrics rows of this step's answers (only robots that closed a query
         counted an answer, so only they have rows)."""
         rows = []
+        deployments = []
         for node in self._active.values():
             if node.metrics_rows:
                 rows.extend(node.metrics_rows)
                 node.metrics_rows = []
+            if node.deploy_rows:
+                deployments.extend(node.deploy_rows)
+                node.deploy_rows = []
         self.store.add_metrics(rows)
+        if deployments:
+            self.store.add_deployments(deployments)
         return [row for _, _, row in rows]
 
     def _refresh_status(self, force: bool = False) -> None:

@@ -34,7 +34,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,6 +50,9 @@ from swarm.nodes.store import ArchiveStore
 from swarm.plots import REQUIRED_COLUMNS, write_metrics_csv
 from swarm.plugins import PLUGINS_ENV, loaded_plugins, missing_plugins
 from teachers.node import TeacherPool
+
+if TYPE_CHECKING:
+    from swarm.safety.deploy import SafeDeployment
 
 __all__ = [
     "METRICS_COLUMNS",
@@ -91,6 +94,10 @@ class RunConfig:
             ``sensorimotor``, the seed's, ``occupancy`` or ``both``).
         occupancy_smooth: the blur of the occupancy histogram [grid cells]
             (`PolicySearchProblem.occupancy_smooth`; 0: none).
+        safe_deploy: the parameters of each robot's safe deployment
+            (`swarm.safety.deploy.SafeDeployment.from_params`; ``{}``: the defaults), or None
+            for none: the robot also keeps a deployed controller, moved toward its best only
+            through the safe-switch gate (the sensorimotor descriptor only).
     """
 
     scenario: str = "arena"
@@ -107,6 +114,7 @@ class RunConfig:
     robot_ids: list[str] | None = None
     descriptor: str = "sensorimotor"
     occupancy_smooth: float = 0.0
+    safe_deploy: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         for name in ("robots", "queries"):
@@ -136,8 +144,29 @@ class RunConfig:
         )
         # its hyperparameters, and whether its model holds for the descriptor
         check_descriptor_for(make_learner(self.learner, **self.learner_params), self.descriptor)
+        if self.safe_deploy is not None:
+            self.deployment()  # validates the parameters, the learner and the descriptor
         for spec in self.teachers:
             make_teacher(spec, self.scenario_obj, seed=0)  # validates the spec
+
+    def deployment(self) -> SafeDeployment | None:
+        """A new, unstarted safe deployment of one robot (None without ``safe_deploy``)."""
+        if self.safe_deploy is None:
+            return None
+        from swarm.safety.deploy import SafeDeployment, check_deployable
+
+        if not isinstance(self.safe_deploy, dict):
+            raise ValueError(
+                f"safe_deploy must be a dict of parameters or None, got {self.safe_deploy!r}"
+            )
+        if self.descriptor != "sensorimotor":
+            raise ValueError(
+                "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a "
+                f"sum of per-step rewards w[c(s_t)] / T; got {self.descriptor!r}"
+            )
+        deployment = SafeDeployment.from_params(self.safe_deploy)
+        check_deployable(make_learner(self.learner, **self.learner_params), deployment)
+        return deployment
 
     @property
     def ids(self) -> list[str]:
@@ -262,8 +291,10 @@ def build_robots(
             deadline_s=config.deadline_s,
             truth=sc,
             seed=config.seed,
+            deployment=config.deployment(),
+            deployment_entropy=[*learner_stream(config.seed, rid), 5],
         )
-        node.restore(store.events(rid))
+        node.restore(store.events(rid), store.deployments(rid))
         node.incarnation = store.begin_incarnation(rid)
         nodes.append(node)
     return nodes
@@ -328,6 +359,8 @@ class RunSummary:
         rejected: rejected messages, over all robots.
         seconds: wall time of the loop [s].
         gossip: constraints the robots accepted from their neighbours, over all robots.
+        deployed: with safe deployments, per robot ``(hidden utility of the deployed
+            controller, certified switches)``; empty without.
     """
 
     out: Path
@@ -341,6 +374,7 @@ class RunSummary:
     rejected: int
     seconds: float
     gossip: int = 0
+    deployed: dict[str, tuple[float, int]] = field(default_factory=dict)
 
 
 def _queries_to_goal(rows: Sequence[Mapping[str, Any]]) -> dict[str, int | None]:
@@ -491,6 +525,11 @@ def run_swarm(
             rejected=sum(sum(n.rejections.values()) for n in host.robots),
             seconds=time.monotonic() - t0,
             gossip=sum(n.n_gossip for n in host.robots),
+            deployed={
+                n.robot_id: (n.deployed_truth()[0], n.deployment.n_switches_)
+                for n in host.robots
+                if n.deployment is not None and hasattr(n.deployment, "deployed_")
+            },
         )
     finally:
         if host is not None:

@@ -77,6 +77,10 @@ CREATE TABLE IF NOT EXISTS events (
 CREATE TABLE IF NOT EXISTS metrics (
     robot TEXT NOT NULL, query INTEGER NOT NULL, row TEXT NOT NULL, PRIMARY KEY (robot, query)
 );
+CREATE TABLE IF NOT EXISTS deployments (
+    robot TEXT NOT NULL, n INTEGER NOT NULL, query INTEGER NOT NULL, theta BLOB NOT NULL,
+    at REAL NOT NULL, PRIMARY KEY (robot, n)
+);
 """
 
 _COLUMNS = (
@@ -414,6 +418,40 @@ class ArchiveStore:
         """Every metrics row, ordered by robot then query."""
         rows = self._db.execute("SELECT row FROM metrics ORDER BY robot, query")
         return [json.loads(r[0]) for r in rows]
+
+    # ------------------------------------------------------------------ deployments
+
+    def add_deployments(self, rows: Iterable[tuple[str, int, int, np.ndarray]]) -> None:
+        """Store certified switches of deployed controllers ``(robot, n, query, theta)`` in one
+        transaction: the ``n``-th switch (1-based) of ``robot``, made after its ``query``-th
+        answer, to the weights ``theta`` (`swarm.safety.deploy.SafeDeployment`). A row whose
+        ``(robot, n)`` is stored already is ignored."""
+        data = []
+        for robot, n, query, theta in rows:
+            arr = np.asarray(theta, dtype=np.float64)
+            if arr.ndim != 1 or not np.all(np.isfinite(arr)):
+                raise ValueError(f"theta must be a finite vector, got shape {arr.shape}")
+            data.append((robot, int(n), int(query), _blob(arr), time.time()))
+        if not data:
+            return
+        with self._transaction():
+            self._db.executemany(
+                "INSERT OR IGNORE INTO deployments (robot, n, query, theta, at) "
+                "VALUES (?, ?, ?, ?, ?)",
+                data,
+            )
+
+    def deployments(self, robot: str) -> list[tuple[int, int, np.ndarray]]:
+        """``robot``'s stored switches ``(n, query, theta)``, in order."""
+        rows = self._db.execute(
+            "SELECT n, query, theta FROM deployments WHERE robot = ? ORDER BY n", (robot,)
+        )
+        out = []
+        for n, query, blob in rows:
+            theta = _array(blob)
+            assert theta is not None  # the column is NOT NULL
+            out.append((int(n), int(query), theta))
+        return out
 
     # ------------------------------------------------------------------ plumbing
 

@@ -189,3 +189,28 @@ def test_the_defaults_formatter_adds_a_default_once_and_never_an_empty_one():
     assert "count (at most 5)" in text and "(at most 5) (default" not in text
     for bare in ("options", "a switch", "a name"):
         assert f"{bare} (default" not in text
+
+
+def test_learn_with_a_safe_deployment_reports_it_in_its_json(capsys):
+    argv = ["learn", "arena", "--queries", "2", "--set", "horizon=30", "--json"]
+    argv += ["--learner-params", "popsize=4,generations=1", "--safe-deploy"]
+    assert main([*argv, "--deploy-params", "episodes=20,steps=3,bound=t"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["deploy_params"]["episodes"] == 20 and out["deploy_params"]["bound"] == "t"
+    assert [r["query"] for r in out["deploy_records"]] == [1, 2]
+    assert len(out["deployed_true_utility"]) == 2
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--deploy-params", "episodes=20"], "--deploy-params needs --safe-deploy"),
+        (["--safe-deploy", "--descriptor", "occupancy"], "needs --descriptor sensorimotor"),
+        (["--safe-deploy", "--deploy-params", "bogus=1"], "unknown deployment parameter(s)"),
+        (["--safe-deploy", "--deploy-params", "sigma=0"], "sigma must be a finite number > 0"),
+        (["--safe-deploy", "--learner", "novelty"], "'novelty' has no utility model"),
+    ],
+)
+def test_learn_refuses_a_deployment_it_cannot_run(capsys, extra, message):
+    assert main(["learn", "arena", "--queries", "1", *extra]) == 2
+    assert message in capsys.readouterr().err

@@ -192,3 +192,16 @@ def test_plot_runs_needs_metrics(tmp_path):
         plot_runs([tmp_path], tmp_path / "out")
     with pytest.raises(ValueError, match="at least one run directory"):
         plot_runs([], tmp_path / "out")
+
+
+def test_the_deployed_utility_column_round_trips_after_the_required_ones(tmp_path):
+    rows = _rows()
+    for i, r in enumerate(rows):
+        r["deployed_true_utility"] = 0.25 * i
+    rows[0]["competence:alice"] = 0.5
+    rows[1]["deployed_true_utility"] = math.nan
+    path = write_metrics_csv(rows, tmp_path / "metrics.csv")
+    header = path.read_text().splitlines()[0].split(",")
+    assert header == [*REQUIRED_COLUMNS, "deployed_true_utility", "competence:alice"]
+    back = read_metrics_csv(path)
+    assert back[2]["deployed_true_utility"] == 0.5 and math.isnan(back[1]["deployed_true_utility"])

@@ -1139,3 +1139,97 @@ def test_a_robot_s_learner_stream_depends_on_its_id_not_on_its_process(tmp_path)
 def test_booleans_and_strings_are_not_counts_or_seconds(build, message):
     with pytest.raises(ValueError, match=message):
         build()
+
+
+def _deploying_node(max_queries=6) -> RobotNode:
+    from swarm.safety.deploy import SafeDeployment
+
+    learner = make_learner("april", popsize=4, generations=1)
+    learner.start(PolicySearchProblem(SC, seed=0), np.random.default_rng(3))
+    return RobotNode(
+        "r1",
+        LearnerBrain(learner, "arena"),
+        swarm_id=S,
+        max_queries=max_queries,
+        deadline_s=10.0,
+        truth=SC,
+        deployment=SafeDeployment(episodes=40, steps=10, bound="t"),
+        deployment_entropy=[0, 1, 1, 2],  # one whose four decisions make one switch
+    )
+
+
+def test_a_deploying_robot_stores_its_certified_switches_and_resumes_them(tmp_path):
+    node = _deploying_node()
+    net = Net(tmp_path, [node])
+    try:
+        pool = TeacherPool(
+            net.other, S, [make_teacher("oracle", SC, seed=0, teacher_id="alice")], scenario="arena"
+        ).start()
+        net.clock.t = __import__("time").time()
+        while not net.host.done:
+            net.host.step(0)
+            net.clock.t = __import__("time").time()
+            pool.poll(0)
+        pool.stop()
+        dep = node.deployment
+        stored = net.store.deployments("r1")
+        metrics = net.store.metrics()
+        status = decode(node.status_payload(net.clock.t), Status)
+    finally:
+        net.close()
+    # every certified switch is stored, in order, with the weights deployed
+    assert dep is not None and dep.n_switches_ >= 1
+    assert [n for n, _, _ in stored] == list(range(1, dep.n_switches_ + 1))
+    np.testing.assert_array_equal(stored[-1][2], dep.deployed_)
+    assert dep.n_decisions_ == sum(r.considered for r in dep.records_)
+    assert [q for _, q, _ in stored] == [r.query for r in dep.records_ if r.deployed]
+    # each answer's row carries the deployed controller's hidden utility
+    assert [m["query"] for m in metrics] == list(range(1, 7))
+    assert metrics[-1]["deployed_true_utility"] == node.deployed_truth()[0]
+    assert status.extra["deploy_switches"] == dep.n_switches_
+    assert status.extra["deployed_true_utility"] == node.deployed_truth()[0]
+    # a restart continues from the last certified controller, not from the learner's best
+    with ArchiveStore(tmp_path / "archive.sqlite") as store:
+        again = _deploying_node()
+        again.restore(store.events("r1"), store.deployments("r1"))
+        with pytest.raises(ValueError, match="stored deployment 1 has 3 weights, the robot's"):
+            _deploying_node().restore(store.events("r1"), [(1, 2, np.zeros(3))])
+    assert again.deployment is not None
+    np.testing.assert_array_equal(again.deployment.deployed_, dep.deployed_)
+    assert again.deployment.n_switches_ == dep.n_switches_
+    assert again.deployed_truth() == node.deployed_truth()
+
+
+def test_a_deployment_is_refused_where_it_cannot_certify_anything(tmp_path):
+    from swarm.safety.deploy import SafeDeployment
+
+    with pytest.raises(ValueError, match="needs a learner's robot, got a FixedPairBrain"):
+        RobotNode(
+            "r1",
+            FixedPairBrain("arena", A, B),
+            swarm_id=S,
+            max_queries=1,
+            deployment=SafeDeployment(),
+        )
+    learner = make_learner("random")
+    learner.start(PolicySearchProblem(SC, seed=0), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="'random' has no utility model"):
+        RobotNode(
+            "r1",
+            LearnerBrain(learner, "arena"),
+            swarm_id=S,
+            max_queries=1,
+            deployment=SafeDeployment(),
+        )
+    with pytest.raises(ValueError, match="holds deployments but no answer"):
+        _deploying_node().restore([], [(1, 2, np.zeros(3))])
+    for kw, why in (
+        ({"safe_deploy": {"bogus": 1}}, r"unknown deployment parameter\(s\) \['bogus'\]"),
+        ({"safe_deploy": {}, "descriptor": "occupancy"}, "needs the sensorimotor descriptor"),
+        ({"safe_deploy": {}, "learner": "expert-only"}, "'expert-only' has no utility model"),
+        ({"safe_deploy": [1]}, "safe_deploy must be a dict of parameters or None"),
+    ):
+        with pytest.raises(ValueError, match=why):
+            RunConfig(scenario="arena", **kw)
+    config = RunConfig(scenario="arena", safe_deploy={"episodes": 30})
+    assert RunConfig(**config.to_json()).safe_deploy == {"episodes": 30}

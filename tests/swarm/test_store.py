@@ -271,3 +271,21 @@ def test_a_closed_store_says_so_and_closes_twice(tmp_path):
         store.events("r0")
     with ArchiveStore(tmp_path / "a.sqlite") as again:  # nothing after the close was stored
         assert [ev.query_id for ev in again.events("r0")] == ["q1"]
+
+
+def test_deployments_round_trip_exactly_and_a_stored_switch_is_not_stored_twice(tmp_path):
+    theta = np.array([0.1, -2.5e-300, 3.0, np.pi])
+    with ArchiveStore(tmp_path / "a.sqlite") as store:
+        assert store.deployments("r1") == []
+        store.add_deployments([("r1", 1, 3, theta), ("r2", 1, 2, -theta)])
+        store.add_deployments([("r1", 1, 9, np.zeros(4)), ("r1", 2, 5, 2 * theta)])  # (r1, 1) kept
+        got = store.deployments("r1")
+        assert [(n, q) for n, q, _ in got] == [(1, 3), (2, 5)]
+        assert (
+            got[0][2].tobytes() == theta.tobytes() and got[1][2].tobytes() == (2 * theta).tobytes()
+        )
+        with pytest.raises(ValueError, match=r"theta must be a finite vector, got shape \(4,\)"):
+            store.add_deployments([("r1", 3, 6, np.array([0.0, np.nan, 1.0, 2.0]))])
+        assert len(store.deployments("r1")) == 2  # nothing of a refused call is stored
+    with ArchiveStore(tmp_path / "a.sqlite") as store:  # durable across a reopen
+        assert [q for _, q, _ in store.deployments("r2")] == [2]

@@ -405,3 +405,38 @@ def test_an_outside_teacher_with_a_robot_s_id_is_warned(tmp_path):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait()
+
+
+@pytest.mark.timeout(120)
+def test_cli_run_with_safe_deployments_over_zenoh_records_and_resumes_them(tmp_path, capsys):
+    """`swarm run --safe-deploy`: each robot's certified switches are in the archive, the
+    metrics carry the deployed controller's hidden utility, the summary names it, and a resumed
+    run keeps the recorded deployment parameters."""
+    from swarm.cli import main
+
+    d = tmp_path / "run"
+    argv = [
+        "run", "arena", "--teachers", "oracle", "--set", "horizon=30", "--robots", "2",
+        "--learner-params", "popsize=4,generations=1", "--deadline", "5", "--rerun", "none",
+        "--safe-deploy", "--deploy-params", "episodes=20,steps=5,bound=t",
+    ]  # fmt: skip
+    assert main([*argv, "--queries", "3", "--out", str(d)]) == 0
+    out = capsys.readouterr().out
+    assert "hidden utility of each robot's deployed controller: r0 " in out
+    config = json.loads((d / "run.json").read_text())["config"]
+    assert config["safe_deploy"] == {"episodes": 20, "steps": 5, "bound": "t"}
+    with open(d / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6 and all(r["deployed_true_utility"] != "" for r in rows)
+    with ArchiveStore(d / "archive.sqlite") as store:
+        switches = {r: len(store.deployments(r)) for r in ("r0", "r1")}
+    for r in ("r0", "r1"):
+        assert f"{r} " in out and f"({switches[r]} switches)" in out
+    capsys.readouterr()
+    assert main(["run", "--resume", str(d), "--deploy-params", "episodes=50"]) == 0
+    err = capsys.readouterr().err
+    assert "ignored: --deploy-params {'episodes': 50} (the run has" in err
+    assert (
+        main(["run", "arena", "--deploy-params", "episodes=50", "--out", str(tmp_path / "x")]) == 2
+    )
+    assert "--deploy-params needs --safe-deploy" in capsys.readouterr().err

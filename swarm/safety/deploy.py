@@ -1,0 +1,370 @@
+"""A robot's deployed controller, changed only through the safe-switch gate.
+
+The design's safety rule: "a robot switches its deployed controller only when the lower bound on
+the candidate's utility beats the current one". A learner (APRIL, PPL, IBPS) searches with
+deterministic controllers from one fixed start (its :class:`PolicySearchProblem`) and changes its
+current best whenever the teacher prefers a challenger. What the robot *runs* is another matter:
+:class:`SafeDeployment` keeps the deployed controller ``theta_dep``, run with Gaussian wheel noise
+``sigma`` from random start poses, and moves it toward the learner's best only when
+:func:`swarm.safety.robots.safe_step` certifies the move. After an answer whose best differs from
+``theta_dep`` it:
+
+1. collects ``episodes`` fresh episodes of ``theta_dep`` (:func:`collect_episodes`; on a real
+   robot, the experience it gathered since the last decision);
+2. reads the learner's utility ``w`` on the sensori-motor histogram (:func:`utility_weights`: the
+   learner's own ``estimated_utility``, which is linear for APRIL, PPL and IBPS);
+3. runs HCPI on the segment from ``theta_dep`` to the best (:func:`safe_step`: half the episodes
+   choose how far, the other half test the choice);
+4. switches only when the test passes.
+
+What is certified is the learner's *estimate* of the utility, ``w``, not the teacher's hidden
+one: the gate protects against the estimator's noise (a move the episodes cannot tell from a
+loss is not made), not against a wrong ``w``. With ``bound="thomas"`` and ``baseline`` ``"paired"``
+or ``"upper"`` each decision deploys a controller no better than ``theta_dep`` under ``w`` with
+probability at most ``delta``; over ``k`` decisions, at most ``k delta`` by the union bound (each
+decision uses new episodes). Per-decision importance sampling certifies only small changes
+(``docs/safety_robots.md``: at the maze's 400 steps, steps of norm about 0.05), so the deployed
+controller trails the best; ``steps`` (shorter evaluation episodes) and ``sigma`` trade what is
+certified against how far a decision can move.
+
+Only the sensori-motor descriptor is supported: its utility ``w . phi`` is a sum of per-step
+rewards ``w[c(s_t)] / T``, which per-decision importance sampling needs. The occupancy histogram
+is one too, per cell, but its blurred form is renormalized (a ratio of two sums), and neither is
+wired here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.demonstration import Demonstration
+from swarm.checks import check_count, check_number
+from swarm.controllers import Controller
+from swarm.learners.base import PreferenceLearner
+from swarm.learners.problem import PolicySearchProblem
+from swarm.rollout import Rollouts
+from swarm.safety._checks import check_delta, check_rng
+from swarm.safety.robots import (
+    DEFAULT_STEPS,
+    SWITCH_BASELINES,
+    SWITCH_BOUNDS,
+    StepDecision,
+    _check_steps,
+    collect_episodes,
+    safe_step,
+)
+
+__all__ = [
+    "DEPLOY_PARAMS",
+    "DeployRecord",
+    "SafeDeployment",
+    "check_deployable",
+    "utility_weights",
+]
+
+DEPLOY_PARAMS = (
+    "sigma",
+    "episodes",
+    "steps",
+    "delta",
+    "bound",
+    "baseline",
+    "every",
+    "select_fraction",
+)
+"""The scalar parameters of :class:`SafeDeployment` (``--deploy-params`` also takes
+``fractions``, a list)."""
+
+_MIN_TEST = 10  # safe_switch's default min_episodes: fewer test episodes never deploy
+
+
+def check_deployable(learner: PreferenceLearner, deployment: object) -> None:
+    """Refuse, before any work, a deployment the learner cannot drive.
+
+    Raises:
+        ValueError: ``deployment`` is not a :class:`SafeDeployment` (or has a bad parameter),
+            the learner has no utility model (``estimated_utility`` is the contract's
+            ``nan``: expert-only, novelty search, random queries), or, once started, its
+            problem's descriptor is not ``sensorimotor``.
+    """
+    if not isinstance(deployment, SafeDeployment):
+        raise ValueError(f"deployment must be a SafeDeployment, got {type(deployment).__name__}")
+    deployment.check_params()
+    if type(learner).estimated_utility is PreferenceLearner.estimated_utility:
+        raise ValueError(
+            f"learner {learner.name!r} has no utility model to certify a switch with; safe "
+            "deployment needs one (april, ppl, ibps)"
+        )
+    problem = getattr(learner, "problem_", None)
+    descriptor = getattr(problem, "descriptor", "sensorimotor")
+    if descriptor != "sensorimotor":
+        raise ValueError(
+            "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a sum "
+            f"of per-step rewards w[c(s_t)] / T; got {descriptor!r}"
+        )
+
+
+def utility_weights(learner: PreferenceLearner) -> np.ndarray | None:
+    """The learner's utility as weights ``w (d,)`` on its descriptor, or None.
+
+    Probed from ``learner.estimated_utility`` at the unit vectors ``e_i`` (``w_i = u(e_i)``).
+    A histogram descriptor sums to 1, so an affine ``u`` (a constant added) gives the same
+    comparisons as ``w . phi``; the probe is checked at the learner's current best (``|u(phi) -
+    w . phi|`` within 1e-9 of the scale), and None is returned when the learner has no model
+    yet (``nan``), or when its utility is not affine in ``phi``.
+    """
+    problem = getattr(learner, "problem_", None)
+    if problem is None:
+        return None
+    d = int(problem.descriptor_dim)
+    eye = np.eye(d)
+    w = np.array([learner.estimated_utility(eye[i]) for i in range(d)], dtype=np.float64)
+    if not np.all(np.isfinite(w)):
+        return None
+    best = getattr(learner, "best_", None)
+    if best is not None:
+        phi = np.asarray(best.phi, dtype=np.float64)
+        u = float(learner.estimated_utility(phi))
+        if not math.isfinite(u) or abs(u - float(phi @ w)) > 1e-9 * (1.0 + float(np.abs(w).max())):
+            return None
+    return w
+
+
+@dataclass(frozen=True)
+class DeployRecord:
+    """One answer's outcome for the deployed controller.
+
+    Attributes:
+        query: the answer count (1-based) after which it was decided.
+        considered: whether the gate ran (False: the best equals the deployed controller, the
+            learner has no utility model yet, or it was not an ``every``-th answer).
+        deployed: whether the deployed controller changed.
+        step: the fraction of the way to the best that was tested (nan if not considered).
+        lower_bound: the safety test's lower bound (``StepDecision.switch.lower_bound``).
+        baseline: what it had to beat.
+        ess: the test's effective sample size of the last step's weights.
+        reason: one line.
+    """
+
+    query: int
+    considered: bool
+    deployed: bool
+    step: float
+    lower_bound: float
+    baseline: float
+    ess: float
+    reason: str
+
+
+@dataclass
+class SafeDeployment:
+    """The controller a robot runs, moved toward its learner's best only by certified steps.
+
+    Args:
+        sigma: wheel-noise standard deviation of the deployed controller (> 0: importance
+            sampling needs a stochastic behavior policy).
+        episodes: episodes collected per decision (half choose the step, half test it).
+        steps: ``T``, steps per episode (None: the scenario's horizon).
+        delta: failure probability of each decision, in ``(0, 1)``.
+        bound: the safety test's bound, ``"thomas"`` (exact) or ``"t"`` (approximate).
+        baseline: ``"paired"`` (default, exact with ``thomas``, tight for small steps),
+            ``"upper"`` or ``"estimate"`` (:func:`safe_switch`).
+        fractions: the fractions of the way to the best that are tried.
+        select_fraction: share of the episodes that choose the fraction.
+        every: decide after every ``every``-th answer only (1: after each).
+
+    Attributes (after :meth:`start`):
+        deployed_: ``(D,)`` the deployed controller's weights.
+        n_switches_: times it changed.
+        n_decisions_: times the gate ran.
+        records_: one :class:`DeployRecord` per answer (:meth:`after_answer`).
+        last_: the last :class:`StepDecision`, or None.
+    """
+
+    sigma: float = 0.5
+    episodes: int = 200
+    steps: int | None = None
+    delta: float = 0.05
+    bound: str = "thomas"
+    baseline: str = "paired"
+    fractions: tuple[float, ...] = DEFAULT_STEPS
+    select_fraction: float = 0.5
+    every: int = 1
+    deployed_: np.ndarray = field(init=False, repr=False)
+    n_switches_: int = field(init=False, default=0)
+    n_decisions_: int = field(init=False, default=0)
+    records_: list[DeployRecord] = field(init=False, default_factory=list, repr=False)
+    last_: StepDecision | None = field(init=False, default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        self.check_params()
+
+    def check_params(self) -> SafeDeployment:
+        """Check every parameter (the constructor does); a ValueError names a bad one."""
+        self.sigma = check_number("sigma", self.sigma)
+        self.episodes = check_count("episodes", self.episodes, 2)
+        if self.steps is not None:
+            self.steps = check_count("steps", self.steps, 1)
+        self.delta = check_delta(self.delta)
+        if self.bound not in SWITCH_BOUNDS:
+            raise ValueError(f"bound must be one of {SWITCH_BOUNDS}, got {self.bound!r}")
+        if self.baseline not in SWITCH_BASELINES:
+            raise ValueError(f"baseline must be one of {SWITCH_BASELINES}, got {self.baseline!r}")
+        self.fractions = tuple(float(s) for s in _check_steps(self.fractions))
+        self.select_fraction = check_number("select_fraction", self.select_fraction)
+        if not self.select_fraction < 1.0:
+            raise ValueError(f"select_fraction must be in (0, 1), got {self.select_fraction!r}")
+        self.every = check_count("every", self.every, 1)
+        n_sel = int(round(self.select_fraction * self.episodes))
+        need = 4 if self.bound == "thomas" else 2  # safe_step's least to choose
+        if n_sel < need or self.episodes - n_sel < _MIN_TEST:
+            raise ValueError(
+                f"episodes={self.episodes} split at select_fraction={self.select_fraction:g} "
+                f"gives {n_sel} to choose and {self.episodes - n_sel} to test; need >= {need} "
+                f"and >= {_MIN_TEST}"
+            )
+        return self
+
+    @classmethod
+    def from_params(cls, params: dict[str, object]) -> SafeDeployment:
+        """A deployment from ``{name: value}`` (``--deploy-params``); an unknown name is a
+        ValueError listing the valid ones (`DEPLOY_PARAMS` and ``fractions``), a bad value one
+        naming it."""
+        known = (*DEPLOY_PARAMS, "fractions")
+        unknown = sorted(set(params) - set(known))
+        if unknown:
+            raise ValueError(
+                f"unknown deployment parameter(s) {unknown}; expected some of {sorted(known)}"
+            )
+        kw = dict(params)
+        if "fractions" in kw:
+            kw["fractions"] = tuple(_check_steps(kw["fractions"]))
+        return cls(**kw)  # type: ignore[arg-type]
+
+    def params(self) -> dict[str, object]:
+        """The parameters, JSON-ready (``fractions`` as a list)."""
+        return {
+            "sigma": self.sigma,
+            "episodes": self.episodes,
+            "steps": self.steps,
+            "delta": self.delta,
+            "bound": self.bound,
+            "baseline": self.baseline,
+            "fractions": list(self.fractions),
+            "select_fraction": self.select_fraction,
+            "every": self.every,
+        }
+
+    def start(
+        self, problem: PolicySearchProblem, theta: np.ndarray, rng: np.random.Generator
+    ) -> SafeDeployment:
+        """Deploy ``theta`` (the learner's first incumbent) on ``problem``'s robot.
+
+        Args:
+            problem: the learner's problem (scenario, controller architecture, codebook).
+            theta: ``(D,)`` the first deployed controller.
+            rng: the deployment's own generator (episodes' start poses and wheel noise; not
+                the learner's, so that the learner's run is the same with or without it).
+
+        Raises:
+            ValueError: a descriptor other than ``sensorimotor``, a wrong ``theta`` shape or
+                non-finite weights, or ``rng`` not a Generator.
+        """
+        if not isinstance(problem, PolicySearchProblem):
+            raise ValueError(f"problem must be a PolicySearchProblem, got {type(problem).__name__}")
+        if problem.descriptor != "sensorimotor":
+            raise ValueError(
+                "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a "
+                f"sum of per-step rewards w[c(s_t)] / T; got {problem.descriptor!r}"
+            )
+        assert problem.codebook is not None  # fitted for the sensorimotor descriptor
+        arr = np.asarray(theta, dtype=np.float64)
+        if arr.shape != (problem.dim,) or not np.all(np.isfinite(arr)):
+            raise ValueError(
+                f"theta must be {problem.dim} finite controller weights, got shape {arr.shape}"
+            )
+        self.rng_ = check_rng(rng)
+        self.problem_ = problem
+        base = problem.controller
+        self.controller_ = Controller(base.n_inputs, hidden=base.hidden, sigma=self.sigma)
+        self._truth_runner = Rollouts(problem.scenario, base, problem.codebook, record_logs=False)
+        self.deployed_ = arr.copy()
+        self.n_switches_ = 0
+        self.n_decisions_ = 0
+        self.records_ = []
+        self.last_ = None
+        return self
+
+    def _record(
+        self,
+        query: int,
+        considered: bool,
+        deployed: bool,
+        reason: str,
+        d: StepDecision | None = None,
+    ) -> None:
+        sw = None if d is None else d.switch
+        self.records_.append(
+            DeployRecord(
+                query,
+                considered,
+                deployed,
+                math.nan if d is None else d.step,
+                math.nan if sw is None else sw.lower_bound,
+                math.nan if sw is None else sw.baseline,
+                math.nan if sw is None else sw.ess,
+                reason,
+            )
+        )
+
+    def after_answer(self, learner: PreferenceLearner, query: int) -> DeployRecord:
+        """Decide, after the learner's ``query``-th answer, whether the deployed controller
+        moves toward the learner's current best; returns (and keeps) the record."""
+        if not hasattr(self, "deployed_"):
+            raise ValueError("SafeDeployment is not started: call start(problem, theta, rng)")
+        best = learner.best_
+        if best is None or np.array_equal(best.theta, self.deployed_):
+            self._record(query, False, False, "the best is the deployed controller")
+        elif query % self.every:
+            self._record(query, False, False, f"decisions every {self.every} answers")
+        elif (w := utility_weights(learner)) is None:
+            self._record(query, False, False, "the learner has no linear utility model yet")
+        else:
+            self.n_decisions_ += 1
+            book = self.problem_.codebook
+            assert book is not None
+            eps = collect_episodes(
+                self.problem_.scenario,
+                self.controller_,
+                self.deployed_,
+                book,
+                self.episodes,
+                self.rng_,
+                steps=self.steps,
+            )
+            d = safe_step(
+                eps,
+                best.theta,
+                w,
+                self.delta,
+                steps=self.fractions,
+                select_fraction=self.select_fraction,
+                bound=self.bound,
+                baseline=self.baseline,
+            )
+            self.last_ = d
+            if d.deploy:
+                self.deployed_ = np.array(d.theta, dtype=np.float64)
+                self.n_switches_ += 1
+            reason = f"step {d.step:g} of the way to the best: {d.switch.reason}"
+            self._record(query, True, d.deploy, reason, d)
+        return self.records_[-1]
+
+    def deployed_demo(self) -> Demonstration:
+        """The deployed controller's demonstration from the problem's fixed start, without
+        wheel noise: the same measurement the harness reports for the learner's best (for the
+        hidden utility of simulated runs; the learner never sees it)."""
+        return self._truth_runner.run(self.deployed_[None], seed=self.problem_.seed)[0]

@@ -1,0 +1,62 @@
+"""tools/bench_safe_deploy.py: its arms are `learn(deployment=...)` runs, and its table."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import scenarios
+from swarm.learners.harness import learn
+from swarm.safety.deploy import SafeDeployment
+from tools import bench_safe_deploy as bench
+
+TINY = [
+    "--set", "horizon=30", "--queries", "4", "--seeds", "1", "--first-seed", "2",
+    "--episodes", "20", "--short-steps", "5", "--learner-params", "popsize=4,generations=1",
+]  # fmt: skip
+
+
+def test_each_arm_deploys_what_learn_with_its_deployment_deploys(tmp_path, capsys):
+    out = tmp_path / "rows.jsonl"
+    text = bench.main([*TINY, "--arms", "t", "t-short", "--out", str(out)])
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["arm"] for r in rows] == ["t", "t-short", "best"]
+    sc = scenarios.get("arena", horizon=30)
+    kw = dict(learner_params={"popsize": 4, "generations": 1})
+    for row, steps in zip(rows[:2], (None, 5), strict=True):
+        dep = SafeDeployment(episodes=20, bound="t", steps=steps)
+        res = learn(sc, "april", "oracle", 4, 2, deployment=dep, **kw)
+        assert row["utility"] == res.deployed_true_utility
+        assert row["switches"] == res.deploy_switches and row["params"] == dep.params()
+        assert row["decisions"] == sum(r["considered"] for r in res.deploy_records)
+    assert rows[2]["utility"] == res.true_utility
+    assert rows[2]["switches"] == sum(v == "a" for v in res.verdicts[1:])
+    assert text in capsys.readouterr().out
+
+
+def test_table_takes_medians_over_seeds_and_sums_where_it_says():
+    def row(seed, arm, u, sw, dec, worse, goal):
+        return dict(
+            seed=seed, arm=arm, final_utility=u, switches=sw, decisions=dec,
+            worse_switches=worse, goal_met=goal,
+        )  # fmt: skip
+
+    rows = [
+        row(0, "t", 1.0, 1, 4, 0, False),
+        row(1, "t", 3.0, 2, 6, 1, True),
+        row(2, "t", 2.0, 5, 5, 1, False),
+        *(row(s, "best", 4.0 + s, 3, 0, 0, True) for s in range(3)),
+    ]
+    lines = bench.table(rows, ["t"]).splitlines()
+    assert lines[2] == "| t | 2 | 2 | 5 | 2 | 1/3 |"
+    assert lines[3] == "| best | 5 | 3 | - | - | 3/3 |"
+
+
+def test_bad_arms_and_parameters_are_refused_before_any_run(capsys):
+    with pytest.raises(SystemExit):
+        bench.main([*TINY, "--arms", "hoeffding"])
+    assert "unknown arm 'hoeffding'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.main([*TINY, "--episodes", "12"])
+    assert "gives 6 to choose and 6 to test" in capsys.readouterr().err

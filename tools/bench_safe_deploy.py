@@ -1,0 +1,192 @@
+"""What the safe-switch gate lets a learning robot deploy (`swarm.safety.deploy`).
+
+One robot learns with APRIL (or ``--learner``) from a simulated teacher, as ``swarm learn``
+does; beside the learner, each arm keeps its own deployed controller, started at the learner's
+first incumbent and moved toward the learner's best only when the gate certifies the move under
+the learner's own utility (``SafeDeployment.after_answer`` after every answer). The learner's run
+is the same for every arm (the deployments have their own generators), so the arms differ only
+in what they deploy. Arms (``--arms``):
+
+- ``exact``: Thomas's bound on the paired differences (exact), episodes of the scenario's
+  horizon;
+- ``t``: the paired Student-t bound (approximate), episodes of the horizon;
+- ``t-short``: the paired Student-t bound on evaluation episodes of ``--short-steps`` steps;
+- ``best`` (always reported): the learner's best itself, deployed without any test (its
+  "switches" are the answers after the first that made the challenger the best).
+
+Per arm, medians over ``--seeds`` of: the hidden utility of the deployed controller at the end
+(measured as ``swarm learn`` measures the best: from the learner's fixed start, without wheel
+noise), the certified switches and the decisions; and, summed over seeds, the switches after
+which that hidden utility was lower than before (the gate certifies the learner's utility, not
+the teacher's), and the runs whose deployed controller meets the goal at the end.
+
+    nice -n 15 .venv/bin/python tools/bench_safe_deploy.py --out docs/results/safe_deploy/arena_oracle.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import scenarios
+from swarm.cli_args import add_dataclass_args, arg_field, key_values
+from swarm.learners.harness import make_learner, make_teacher
+from swarm.learners.problem import PolicySearchProblem
+from swarm.safety.deploy import SafeDeployment
+
+ARMS = ("exact", "t", "t-short")
+
+
+@dataclass
+class Args:
+    """Benchmark settings; each field's help is its ``--help`` text."""
+
+    scenario: str = arg_field("arena", "scenario name")
+    set: dict = field(default_factory=dict, metadata={"help": "scenario overrides k=v,..."})
+    learner: str = arg_field("april", "learner name (one with a utility model)")
+    learner_params: dict = field(
+        default_factory=dict, metadata={"help": "learner hyperparameters k=v,..."}
+    )
+    teacher: str = arg_field("oracle", "teacher spec (swarm learn --help)")
+    queries: int = arg_field(15, "answers per run")
+    seeds: int = arg_field(10, "seeds 0 .. seeds-1")
+    first_seed: int = arg_field(0, "the first seed")
+    arms: list[str] = arg_field(list(ARMS), f"gate arms, of {list(ARMS)}")
+    episodes: int = arg_field(200, "episodes per decision (half choose, half test)")
+    sigma: float = arg_field(0.5, "wheel noise of the deployed controller")
+    short_steps: int = arg_field(50, "episode length of the t-short arm")
+    delta: float = arg_field(0.05, "failure probability of each decision")
+    out: str = arg_field("", "write one JSON line per (seed, arm) here")
+
+
+def deployment(arm: str, args: Args) -> SafeDeployment:
+    """The arm's deployment (unstarted)."""
+    common = dict(episodes=args.episodes, sigma=args.sigma, delta=args.delta, baseline="paired")
+    if arm == "exact":
+        return SafeDeployment(bound="thomas", **common)  # type: ignore[arg-type]
+    if arm == "t":
+        return SafeDeployment(bound="t", **common)  # type: ignore[arg-type]
+    if arm == "t-short":
+        return SafeDeployment(bound="t", steps=args.short_steps, **common)  # type: ignore[arg-type]
+    raise ValueError(f"unknown arm {arm!r}; expected one of {list(ARMS)}")
+
+
+def run_seed(args: Args, seed: int) -> list[dict]:
+    """One learner run of ``seed`` with every arm's deployment beside it; one row per arm (and
+    one for ``best``)."""
+    sc = scenarios.get(args.scenario, **args.set)
+    learner = make_learner(args.learner, **args.learner_params)
+    teacher = make_teacher(
+        args.teacher, sc, seed=int(np.random.SeedSequence([seed, 2]).generate_state(1)[0])
+    )
+    problem = PolicySearchProblem(sc, seed=seed)
+    learner.start(problem, np.random.default_rng([seed, 1]))
+    deps = {arm: deployment(arm, args) for arm in args.arms}
+    truth: dict[str, list[float]] = {arm: [] for arm in (*args.arms, "best")}
+    goal: dict[str, bool] = {}
+    worse = dict.fromkeys(args.arms, 0)
+    best_changes = 0
+    for q in range(1, args.queries + 1):
+        challenger, incumbent = learner.next_query()
+        if q == 1:  # each arm its own generator, all on `learn`'s stream: common episodes
+            for dep in deps.values():
+                dep.start(problem, incumbent.theta, np.random.default_rng([seed, 3]))
+        verdict = teacher.judge(challenger.demo, incumbent.demo)
+        learner.tell(verdict, teacher=teacher.teacher_id)
+        best_changes += q > 1 and verdict == "a"  # the challenger became the best
+        best = learner._best().demo
+        truth["best"].append(float(sc.utility(best)))
+        goal["best"] = bool(sc.goal_met(best))
+        for arm, dep in deps.items():
+            rec = dep.after_answer(learner, q)
+            if rec.deployed or q == 1:
+                demo = dep.deployed_demo()
+                u, goal[arm] = float(sc.utility(demo)), bool(sc.goal_met(demo))
+                if rec.deployed and truth[arm] and u < truth[arm][-1]:
+                    worse[arm] += 1
+            else:
+                u = truth[arm][-1]
+            truth[arm].append(u)
+    rows = []
+    for arm in (*args.arms, "best"):
+        gate = deps.get(arm)
+        rows.append(
+            {
+                "seed": seed,
+                "arm": arm,
+                "final_utility": truth[arm][-1],
+                "goal_met": goal[arm],
+                "switches": gate.n_switches_ if gate else best_changes,
+                "decisions": gate.n_decisions_ if gate else 0,
+                "worse_switches": worse.get(arm, 0),
+                "utility": truth[arm],
+                "steps": [r.step for r in gate.records_ if r.deployed] if gate else [],
+                "params": gate.params() if gate else None,
+            }
+        )
+    return rows
+
+
+def table(rows: list[dict], arms: list[str]) -> str:
+    """The markdown table of per-seed ``rows`` (medians over seeds; sums where said)."""
+    lines = [
+        "| arm | final hidden utility, median | switches, median | decisions, median "
+        "| switches that lowered it (sum) | goal met at the end |",
+        "| --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for arm in (*arms, "best"):
+        rs = [r for r in rows if r["arm"] == arm]
+        med = {k: float(np.median([r[k] for r in rs])) for k in ("final_utility", "switches")}
+        dec = "-" if arm == "best" else f"{np.median([r['decisions'] for r in rs]):g}"
+        worse = "-" if arm == "best" else str(sum(r["worse_switches"] for r in rs))
+        lines.append(
+            f"| {arm} | {med['final_utility']:.3g} | {med['switches']:g} | {dec} | {worse} "
+            f"| {sum(r['goal_met'] for r in rs)}/{len(rs)} |"
+        )
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_dataclass_args(p, Args, {"set": key_values, "learner_params": key_values})
+    return p
+
+
+def main(argv: list[str] | None = None) -> str:
+    """Parse arguments, measure, print and return the markdown table."""
+    p = build_parser()
+    args = Args(**vars(p.parse_args(argv)))
+    for arm in args.arms:
+        if arm not in ARMS:
+            p.error(f"unknown arm {arm!r}; expected some of {list(ARMS)}")
+    try:
+        for arm in args.arms:
+            deployment(arm, args)  # the parameters, checked before any run
+    except ValueError as err:
+        p.error(str(err))
+    rows: list[dict] = []
+    out = Path(args.out) if args.out else None
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        got = run_seed(args, seed)
+        rows.extend(got)
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            with open(out, "a") as f:
+                for r in got:
+                    f.write(json.dumps({**r, "args": asdict(args)}, allow_nan=False) + "\n")
+    text = table(rows, args.arms)
+    print(
+        f"{args.learner} on {args.scenario} {args.set or ''}, teacher {args.teacher}, "
+        f"{args.queries} queries, seeds {args.first_seed}-{args.first_seed + args.seeds - 1}, "
+        f"{args.episodes} episodes per decision, sigma {args.sigma}, delta {args.delta}"
+    )
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    main()
