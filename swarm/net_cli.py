@@ -432,6 +432,8 @@ def _warn_ignored_on_resume(
             now = given
         if now == getattr(config, attr):
             continue
+        if flag == "safe_deploy" and config.safe_deploy is not None:
+            continue  # the run deploys safely; its parameters are --deploy-params' to name
         if flag == "no_gossip":
             ignored.append("--no-gossip (the run's robots gossip)")
         else:

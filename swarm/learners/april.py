@@ -85,10 +85,10 @@ class APRIL(PreferenceLearner):
     def _start(self) -> None:
         self.model_: AEUS | None = None
 
-    def _fit_model(self) -> AEUS:
-        t0 = time.perf_counter()
+    def _new_model(self) -> AEUS:
+        """The preference model fitted on the archive as it is now (nothing stored)."""
         a = self.archive_
-        model = AEUS(C=self.C, normalize=self.normalize).fit(
+        return AEUS(C=self.C, normalize=self.normalize).fit(
             a.descriptors,
             a.constraints,
             self._best_index(),
@@ -96,6 +96,10 @@ class APRIL(PreferenceLearner):
             ties=a.ties if a.n_ties else None,
             tie_weights=a.tie_weights if a.n_ties else None,
         )
+
+    def _fit_model(self) -> AEUS:
+        t0 = time.perf_counter()
+        model = self._new_model()
         self.model_seconds_ += time.perf_counter() - t0
         self.model_ = model
         return model
@@ -125,6 +129,19 @@ class APRIL(PreferenceLearner):
             generations=self.generations,
             min_change=self.min_change,
         )
+
+    def utility_weights(self) -> np.ndarray | None:
+        """The Ranking-SVM weights ``w`` on every answer so far, or None before the first.
+
+        ``model_`` (and so `estimated_utility`) is fitted in `next_query`, before the answer to
+        its pair; this fits the same model on the archive as it is now, the latest answer
+        included, without storing it or changing any state (the fit draws no random numbers):
+        it is what the next `next_query` will fit. `swarm.safety.deploy` certifies under it.
+        """
+        self._check_started()
+        if self.best_index_ is None or not (self.archive_.n_constraints or self.archive_.n_ties):
+            return None
+        return np.array(self._new_model().w_, dtype=np.float64)
 
     def estimated_utility(self, phi: np.ndarray) -> float:
         model: AEUS | None = getattr(self, "model_", None)

@@ -155,8 +155,11 @@ class LearnResult:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d["deploy_records"] = [
-            {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
+        d["deploy_records"] = [  # JSON has no nan or inf (a collapsed bound is -inf)
+            {
+                k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in r.items()
+            }
             for r in d["deploy_records"]
         ]
         d["teacher_error_rate_per_query"] = [

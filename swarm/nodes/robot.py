@@ -552,7 +552,9 @@ class RobotNode:
         self._query_keys: dict[str, str] = {}
         self.last_error = ""
         self.deployment = deployment
-        self._deployment_entropy = [int(x) for x in deployment_entropy]
+        self._deployment_entropy = [
+            check_count("deployment_entropy entries", x, 0) for x in deployment_entropy
+        ]
         self.deploy_rows: list[tuple[str, int, int, np.ndarray]] = []
         """certified switches not yet stored: ``(robot, n, query, theta)``"""
         self._deployed_truth: tuple[float, float] | None = None
@@ -610,13 +612,20 @@ class RobotNode:
                 self._start_deployment(first, len(events))
                 if deployments:
                     n, _query, theta = deployments[-1]
-                    if np.shape(theta) != first.shape:
+                    arr = np.asarray(theta, dtype=np.float64)
+                    if arr.shape != first.shape or not np.all(np.isfinite(arr)):
                         raise ValueError(
-                            f"robot {self.robot_id!r}: stored deployment {n} has "
-                            f"{np.size(theta)} weights, the robot's controller {first.size}"
+                            f"robot {self.robot_id!r}: stored deployment {n} must be "
+                            f"{first.size} finite weights (the robot's controller), got "
+                            f"{arr.size} weights{'' if np.all(np.isfinite(arr)) else ', not all finite'}"
                         )
-                    self.deployment.deployed_ = np.array(theta, dtype=np.float64)
-                    self.deployment.n_switches_ = int(n)
+                    if [k for k, _, _ in deployments] != list(range(1, len(deployments) + 1)):
+                        raise ValueError(
+                            f"robot {self.robot_id!r}: stored deployments must be numbered 1, "
+                            f"2, ..., got {[k for k, _, _ in deployments][:10]}"
+                        )
+                    self.deployment.deployed_ = arr.copy()
+                    self.deployment.n_switches_ = len(deployments)
             elif deployments:
                 raise ValueError(
                     f"robot {self.robot_id!r}: the archive holds deployments but no answer to "
@@ -775,10 +784,17 @@ class RobotNode:
         assert dep is not None and isinstance(self.brain, LearnerBrain)
         if pair.a is None:
             return
-        if not hasattr(dep, "deployed_"):  # the first pair's incumbent is the first deployed
-            self._start_deployment(pair.a.theta, 0)
-        learner = self.brain.learner
-        rec = dep.after_answer(learner, learner.n_queries_)
+        try:
+            if not hasattr(dep, "deployed_"):  # the first pair's incumbent is deployed first
+                self._start_deployment(pair.a.theta, 0)
+            rec = dep.after_answer(self.brain.learner, self.n_answers)
+        except Exception as err:  # noqa: BLE001  (the gate never stops the robot's loop)
+            why = f"{type(err).__name__}: {err}"
+            logger.warning("robot %s: safe deployment failed: %s", self.robot_id, why)
+            self.last_error = f"safe deployment: {why}"
+            if hasattr(dep, "deployed_"):
+                dep.record_failure(self.n_answers, why)
+            return
         if rec.deployed:
             self.deploy_rows.append(
                 (self.robot_id, dep.n_switches_, self.n_answers, dep.deployed_.copy())

@@ -448,9 +448,21 @@ class ArchiveStore:
         )
         out = []
         for n, query, blob in rows:
+            # a hand-edited or corrupt row: named, not a TypeError from deep inside numpy
+            if (
+                not isinstance(n, int)
+                or not isinstance(query, int)
+                or not isinstance(blob, bytes)
+                or len(blob) % 8
+            ):
+                raise ValueError(
+                    f"{str(self.path)!r}: deployment row {n!r} of robot {robot!r} is not "
+                    f"(integer n, integer query, float64 bytes), got ({type(n).__name__}, "
+                    f"{type(query).__name__}, {type(blob).__name__} of {len(blob) if isinstance(blob, bytes) else '?'} bytes)"
+                )
             theta = _array(blob)
             assert theta is not None  # the column is NOT NULL
-            out.append((int(n), int(query), theta))
+            out.append((n, query, theta))
         return out
 
     # ------------------------------------------------------------------ plumbing

@@ -79,6 +79,12 @@ DEPLOY_PARAMS = (
 ``fractions``, a list)."""
 
 _MIN_TEST = 10  # safe_switch's default min_episodes: fewer test episodes never deploy
+MAX_SIGMA = 10.0
+"""The largest wheel noise taken: commands are clipped to [-1, 1], so beyond a few units the
+deployed controller is a coin whatever its weights (and ``1e308`` overflows the densities)."""
+MAX_SAMPLES = 4_000_000
+"""The most episode-steps (``episodes x steps``) one decision may collect: 10,000 episodes of
+the maze's 400 steps, about 0.5 GB of observations for two robots."""
 
 
 def check_deployable(learner: PreferenceLearner, deployment: object) -> None:
@@ -105,31 +111,50 @@ def check_deployable(learner: PreferenceLearner, deployment: object) -> None:
             "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a sum "
             f"of per-step rewards w[c(s_t)] / T; got {descriptor!r}"
         )
+    if isinstance(problem, PolicySearchProblem):
+        steps = deployment.steps
+        deployment._check_samples(steps if steps is not None else problem.scenario.horizon)
 
 
 def utility_weights(learner: PreferenceLearner) -> np.ndarray | None:
     """The learner's utility as weights ``w (d,)`` on its descriptor, or None.
 
-    Probed from ``learner.estimated_utility`` at the unit vectors ``e_i`` (``w_i = u(e_i)``).
-    A histogram descriptor sums to 1, so an affine ``u`` (a constant added) gives the same
-    comparisons as ``w . phi``; the probe is checked at the learner's current best (``|u(phi) -
-    w . phi|`` within 1e-9 of the scale), and None is returned when the learner has no model
-    yet (``nan``), or when its utility is not affine in ``phi``.
+    A learner with a ``utility_weights()`` method gives its own (APRIL and PPL: the
+    Ranking-SVM fitted on every answer so far, the latest included; their ``estimated_utility``
+    is the model fitted before it). Otherwise ``w`` is probed from ``learner.estimated_utility``
+    at the unit vectors ``e_i`` (``w_i = u(e_i)``; IBPS: its posterior mean, updated at each
+    answer). A histogram descriptor sums to 1, so an affine ``u`` (a constant added) gives the
+    same comparisons as ``w . phi``; the probe is checked at the learner's current best
+    (``|u(phi) - w . phi|`` within 1e-9 of the scale). None when the learner has no model yet
+    (``nan``), when its utility is not affine in ``phi``, or when ``w`` is constant (every
+    controller equal: nothing to certify; e.g. after only ties and skips).
     """
     problem = getattr(learner, "problem_", None)
     if problem is None:
         return None
-    d = int(problem.descriptor_dim)
-    eye = np.eye(d)
-    w = np.array([learner.estimated_utility(eye[i]) for i in range(d)], dtype=np.float64)
-    if not np.all(np.isfinite(w)):
-        return None
-    best = getattr(learner, "best_", None)
-    if best is not None:
-        phi = np.asarray(best.phi, dtype=np.float64)
-        u = float(learner.estimated_utility(phi))
-        if not math.isfinite(u) or abs(u - float(phi @ w)) > 1e-9 * (1.0 + float(np.abs(w).max())):
+    own = getattr(learner, "utility_weights", None)
+    if callable(own):
+        got = own()
+        if got is None:
             return None
+        w = np.asarray(got, dtype=np.float64)
+        if w.shape != (int(problem.descriptor_dim),):
+            raise ValueError(
+                f"{type(learner).__name__}.utility_weights() must give "
+                f"{problem.descriptor_dim} weights, got shape {w.shape}"
+            )
+    else:
+        d = int(problem.descriptor_dim)
+        eye = np.eye(d)
+        w = np.array([learner.estimated_utility(eye[i]) for i in range(d)], dtype=np.float64)
+        if np.all(np.isfinite(w)) and getattr(learner, "best_", None) is not None:
+            phi = np.asarray(learner.best_.phi, dtype=np.float64)  # type: ignore[union-attr]
+            u = float(learner.estimated_utility(phi))
+            scale = 1e-9 * (1.0 + float(np.abs(w).max()))
+            if not math.isfinite(u) or abs(u - float(phi @ w)) > scale:
+                return None
+    if not np.all(np.isfinite(w)) or float(np.ptp(w)) == 0.0:
+        return None
     return w
 
 
@@ -159,7 +184,7 @@ class DeployRecord:
     reason: str
 
 
-@dataclass
+@dataclass(eq=False)
 class SafeDeployment:
     """The controller a robot runs, moved toward its learner's best only by certified steps.
 
@@ -205,9 +230,14 @@ class SafeDeployment:
     def check_params(self) -> SafeDeployment:
         """Check every parameter (the constructor does); a ValueError names a bad one."""
         self.sigma = check_number("sigma", self.sigma)
+        if self.sigma > MAX_SIGMA:
+            raise ValueError(f"sigma must be <= {MAX_SIGMA:g}, got {self.sigma!r}")
         self.episodes = check_count("episodes", self.episodes, 2)
+        if self.episodes > MAX_SAMPLES:
+            raise ValueError(f"episodes must be <= {MAX_SAMPLES}, got {self.episodes}")
         if self.steps is not None:
             self.steps = check_count("steps", self.steps, 1)
+            self._check_samples(self.steps)
         self.delta = check_delta(self.delta)
         if self.bound not in SWITCH_BOUNDS:
             raise ValueError(f"bound must be one of {SWITCH_BOUNDS}, got {self.bound!r}")
@@ -227,6 +257,13 @@ class SafeDeployment:
                 f"and >= {_MIN_TEST}"
             )
         return self
+
+    def _check_samples(self, steps: int) -> None:
+        if self.episodes * steps > MAX_SAMPLES:
+            raise ValueError(
+                f"episodes x steps must be <= {MAX_SAMPLES} per decision, got {self.episodes} x "
+                f"{steps} = {self.episodes * steps}"
+            )
 
     @classmethod
     def from_params(cls, params: dict[str, object]) -> SafeDeployment:
@@ -281,6 +318,7 @@ class SafeDeployment:
                 f"sum of per-step rewards w[c(s_t)] / T; got {problem.descriptor!r}"
             )
         assert problem.codebook is not None  # fitted for the sensorimotor descriptor
+        self._check_samples(self.steps if self.steps is not None else problem.scenario.horizon)
         arr = np.asarray(theta, dtype=np.float64)
         if arr.shape != (problem.dim,) or not np.all(np.isfinite(arr)):
             raise ValueError(
@@ -321,8 +359,14 @@ class SafeDeployment:
         )
 
     def after_answer(self, learner: PreferenceLearner, query: int) -> DeployRecord:
-        """Decide, after the learner's ``query``-th answer, whether the deployed controller
-        moves toward the learner's current best; returns (and keeps) the record."""
+        """Decide, after the robot's ``query``-th answer, whether the deployed controller
+        moves toward the learner's current best; returns (and keeps) the record.
+
+        Raises:
+            ValueError: not started. Should the episodes or the gate raise, nothing is
+                recorded or counted and the deployed controller is unchanged (the generator
+                has moved on).
+        """
         if not hasattr(self, "deployed_"):
             raise ValueError("SafeDeployment is not started: call start(problem, theta, rng)")
         best = learner.best_
@@ -333,7 +377,6 @@ class SafeDeployment:
         elif (w := utility_weights(learner)) is None:
             self._record(query, False, False, "the learner has no linear utility model yet")
         else:
-            self.n_decisions_ += 1
             book = self.problem_.codebook
             assert book is not None
             eps = collect_episodes(
@@ -355,12 +398,20 @@ class SafeDeployment:
                 bound=self.bound,
                 baseline=self.baseline,
             )
+            # counted only now: a decision that raised changed nothing but the generator
+            self.n_decisions_ += 1
             self.last_ = d
             if d.deploy:
                 self.deployed_ = np.array(d.theta, dtype=np.float64)
                 self.n_switches_ += 1
             reason = f"step {d.step:g} of the way to the best: {d.switch.reason}"
             self._record(query, True, d.deploy, reason, d)
+        return self.records_[-1]
+
+    def record_failure(self, query: int, reason: str) -> DeployRecord:
+        """Record that the decision after answer ``query`` could not be made (a robot node
+        keeps running when its gate raises: `swarm.nodes.robot.RobotNode`)."""
+        self._record(query, False, False, f"no decision: {reason}")
         return self.records_[-1]
 
     def deployed_demo(self) -> Demonstration:

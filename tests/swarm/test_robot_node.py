@@ -1192,8 +1192,15 @@ def test_a_deploying_robot_stores_its_certified_switches_and_resumes_them(tmp_pa
     with ArchiveStore(tmp_path / "archive.sqlite") as store:
         again = _deploying_node()
         again.restore(store.events("r1"), store.deployments("r1"))
-        with pytest.raises(ValueError, match="stored deployment 1 has 3 weights, the robot's"):
-            _deploying_node().restore(store.events("r1"), [(1, 2, np.zeros(3))])
+        events = store.events("r1")
+        theta = dep.deployed_
+        for rows, why in (
+            ([(1, 2, np.zeros(3))], "stored deployment 1 must be 90 finite weights .* got 3"),
+            ([(1, 2, np.full_like(theta, np.nan))], "got 90 weights, not all finite"),
+            ([(2, 2, theta)], r"numbered 1, 2, \.\.\., got \[2\]"),
+        ):
+            with pytest.raises(ValueError, match=why):
+                _deploying_node().restore(events, rows)
     assert again.deployment is not None
     np.testing.assert_array_equal(again.deployment.deployed_, dep.deployed_)
     assert again.deployment.n_switches_ == dep.n_switches_
@@ -1233,3 +1240,50 @@ def test_a_deployment_is_refused_where_it_cannot_certify_anything(tmp_path):
             RunConfig(scenario="arena", **kw)
     config = RunConfig(scenario="arena", safe_deploy={"episodes": 30})
     assert RunConfig(**config.to_json()).safe_deploy == {"episodes": 30}
+
+
+class _BadHookAPRIL(type(make_learner("april"))):  # type: ignore[misc]
+    """APRIL whose utility_weights hook (a plugin's, say) gives the wrong number of weights."""
+
+    def utility_weights(self):
+        return np.zeros(3)
+
+
+def test_a_robot_whose_gate_fails_keeps_learning_and_says_why(tmp_path):
+    from swarm.safety.deploy import SafeDeployment
+
+    learner = _BadHookAPRIL(popsize=4, generations=1)
+    learner.start(PolicySearchProblem(SC, seed=0), np.random.default_rng(3))
+    node = RobotNode(
+        "r1",
+        LearnerBrain(learner, "arena"),
+        swarm_id=S,
+        max_queries=4,
+        deadline_s=10.0,
+        truth=SC,
+        deployment=SafeDeployment(episodes=20, steps=5, bound="t"),
+    )
+    net = Net(tmp_path, [node])
+    pool = TeacherPool(
+        net.other, S, [make_teacher("oracle", SC, seed=0, teacher_id="alice")], scenario="arena"
+    ).start()
+    try:
+        net.clock.t = __import__("time").time()
+        while not net.host.done:
+            net.host.step(0)
+            net.clock.t = __import__("time").time()
+            pool.poll(0)
+        assert node.n_answers == 4 and len(net.store.metrics()) == 4
+    finally:
+        pool.stop()
+        net.close()
+    dep = node.deployment
+    failed = [r for r in dep.records_ if r.reason.startswith("no decision: ValueError")]
+    assert failed and "must give 16 weights, got shape (3,)" in failed[0].reason
+    assert dep.n_decisions_ == 0 and dep.n_switches_ == 0
+    assert node.last_error.startswith("safe deployment: ValueError")
+    with pytest.raises(ValueError, match="deployment_entropy entries must be an integer >= 0"):
+        RobotNode(
+            "r2", LearnerBrain(learner, "arena"), swarm_id=S, max_queries=1,
+            deployment=SafeDeployment(), deployment_entropy=[1, -2],
+        )  # fmt: skip

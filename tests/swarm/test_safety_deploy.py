@@ -146,6 +146,9 @@ def test_utility_weights_are_the_learners_own_model(linear_maze):
     [
         ({"sigma": 0}, "sigma must be a finite number > 0"),
         ({"sigma": True}, "sigma must be a finite number > 0"),
+        ({"sigma": 1e308}, "sigma must be <= 10"),
+        ({"episodes": 10**9}, "episodes must be <= 4000000"),
+        ({"episodes": 1000, "steps": 10**5}, "episodes x steps must be <= 4000000"),
         ({"episodes": 12}, "gives 6 to choose and 6 to test; need >= 4 and >= 10"),
         ({"episodes": "100"}, "episodes must be an integer"),
         ({"steps": 0}, "steps must be an integer >= 1"),
@@ -216,12 +219,15 @@ def test_start_and_after_answer_refuse_what_they_cannot_use(linear_maze):
 def test_the_harness_learns_the_same_with_a_deployment_and_reports_it():
     sc = scenarios.get("arena", horizon=30)
     kw = dict(learner_params={"popsize": 4, "generations": 1})
-    plain = learn(sc, "april", "oracle", 4, 0, **kw)
+    plain = learn(sc, "april", "oracle", 6, 2, **kw)
     dep = SafeDeployment(episodes=20, steps=5, bound="t")
-    res = learn(sc, "april", "oracle", 4, 0, deployment=dep, **kw)
+    res = learn(sc, "april", "oracle", 6, 2, deployment=dep, **kw)
+    # the gate ran, and switched, beside the learner: which learned exactly as without it
+    assert dep.n_decisions_ >= 3 and dep.n_switches_ >= 1
     assert res.true_utility == plain.true_utility and res.verdicts == plain.verdicts
+    np.testing.assert_array_equal(res.estimated_utility, plain.estimated_utility)  # nan first
     assert res.rollouts == plain.rollouts  # the deployment's rollouts are not the learner's
-    assert len(res.deploy_records) == len(res.deployed_true_utility) == 4
+    assert len(res.deploy_records) == len(res.deployed_true_utility) == 6
     assert res.deploy_switches == dep.n_switches_ == sum(r["deployed"] for r in res.deploy_records)
     # the reported utility is the deployed controller's, measured as the best's is
     demo = PolicySearchProblem(sc, seed=0).evaluate(dep.deployed_[None])[0].demo
@@ -241,3 +247,57 @@ def test_the_harness_refuses_a_deployment_before_any_rollout():
         learn("arena", "novelty", "oracle", 2, 0, deployment=SafeDeployment())
     with pytest.raises(ValueError, match="must be a SafeDeployment"):
         learn("arena", "april", "oracle", 2, 0, deployment="yes")  # type: ignore[arg-type]
+
+
+def test_april_certifies_under_its_model_of_every_answer_so_far():
+    """APRIL fits model_ before the answer to its pair; the deployment's w includes it: it is
+    the model the next next_query fits, and computing it changes nothing."""
+    sc = scenarios.get("arena", horizon=30)
+    lrn = make_learner("april", popsize=4, generations=1)
+    lrn.start(PolicySearchProblem(sc, seed=0), np.random.default_rng(0))
+    lrn.next_query()
+    assert utility_weights(lrn) is None  # no answer yet
+    for verdict in ("a", "b", "a"):
+        lrn.tell(verdict)
+        w = utility_weights(lrn)
+        before = None if lrn.model_ is None else lrn.model_.w_.copy()
+        lrn.next_query()  # fits model_ on the same archive
+        np.testing.assert_array_equal(w, lrn.model_.w_)
+        if before is not None:
+            assert not np.array_equal(before, w)  # the old model missed the latest answer
+    # a constant utility certifies nothing: after ties only, w is 0
+    tie = make_learner("april", popsize=4, generations=1)
+    tie.start(PolicySearchProblem(sc, seed=0), np.random.default_rng(0))
+    tie.next_query()
+    tie.tell("tie")
+    np.testing.assert_array_equal(tie.utility_weights(), 0.0)
+    assert utility_weights(tie) is None
+
+
+def test_a_refused_decision_counts_nothing_and_changes_nothing(linear_maze):
+    problem, w, u = linear_maze
+
+    class WrongShape(ScriptedLearner):
+        def utility_weights(self):
+            return np.zeros(3)
+
+    dep = SafeDeployment(sigma=1.0, episodes=40, steps=3).start(
+        problem, np.zeros(problem.dim), np.random.default_rng(1)
+    )
+    lrn = WrongShape(w).start(problem, np.random.default_rng(0))
+    lrn.best_ = problem.evaluate((0.6 * u)[None])[0]
+    with pytest.raises(ValueError, match=r"must give 16 weights, got shape \(3,\)"):
+        dep.after_answer(lrn, 1)
+    assert dep.n_decisions_ == 0 and dep.records_ == [] and dep.last_ is None
+    np.testing.assert_array_equal(dep.deployed_, 0.0)
+    rec = dep.record_failure(1, "ValueError: bad hook")
+    assert not rec.considered and rec.reason == "no decision: ValueError: bad hook"
+
+
+def test_a_collapsed_bound_is_null_in_the_json():
+    from swarm.learners.harness import LearnResult
+
+    res = LearnResult("arena", "april", "oracle", 0, 1)
+    res.deploy_records = [{"query": 1, "lower_bound": -math.inf, "ess": math.nan}]
+    d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
+    assert d["deploy_records"] == [{"query": 1, "lower_bound": None, "ess": None}]

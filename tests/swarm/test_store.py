@@ -289,3 +289,18 @@ def test_deployments_round_trip_exactly_and_a_stored_switch_is_not_stored_twice(
         assert len(store.deployments("r1")) == 2  # nothing of a refused call is stored
     with ArchiveStore(tmp_path / "a.sqlite") as store:  # durable across a reopen
         assert [q for _, q, _ in store.deployments("r2")] == [2]
+
+
+def test_a_corrupt_deployment_row_is_named_not_a_numpy_error(tmp_path):
+    path = tmp_path / "a.sqlite"
+    ArchiveStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute("INSERT INTO deployments VALUES ('r1', 1, 2, 'not bytes', 0.0)")
+    db.execute("INSERT INTO deployments VALUES ('r2', 1, 2, x'00112233445566', 0.0)")
+    db.commit()
+    db.close()
+    with ArchiveStore(path) as store:
+        with pytest.raises(ValueError, match=r"deployment row 1 of robot 'r1' is not .*str"):
+            store.deployments("r1")
+        with pytest.raises(ValueError, match="bytes of 7 bytes"):
+            store.deployments("r2")

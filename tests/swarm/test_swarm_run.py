@@ -433,6 +433,9 @@ def test_cli_run_with_safe_deployments_over_zenoh_records_and_resumes_them(tmp_p
     for r in ("r0", "r1"):
         assert f"{r} " in out and f"({switches[r]} switches)" in out
     capsys.readouterr()
+    same = ["--safe-deploy", "--deploy-params", "episodes=20,steps=5,bound=t"]
+    assert main(["run", "--resume", str(d), *same]) == 0
+    assert "ignored" not in capsys.readouterr().err  # the flags the run was made with
     assert main(["run", "--resume", str(d), "--deploy-params", "episodes=50"]) == 0
     err = capsys.readouterr().err
     assert "ignored: --deploy-params {'episodes': 50} (the run has" in err
