@@ -18,7 +18,8 @@ Per arm, medians over ``--seeds`` of: the hidden utility of the deployed control
 (measured as ``swarm learn`` measures the best: from the learner's fixed start, without wheel
 noise), the certified switches and the decisions; and, summed over seeds, the switches after
 which that hidden utility was lower than before (the gate certifies the learner's utility, not
-the teacher's), and the runs whose deployed controller meets the goal at the end.
+the teacher's; for ``best``, the teacher's wrong answers that made a worse challenger the best),
+and the runs whose deployed controller meets the goal at the end.
 
     nice -n 15 .venv/bin/python tools/bench_safe_deploy.py --out docs/results/safe_deploy/arena_oracle.jsonl
 """
@@ -88,7 +89,7 @@ def run_seed(args: Args, seed: int) -> list[dict]:
     deps = {arm: deployment(arm, args) for arm in args.arms}
     truth: dict[str, list[float]] = {arm: [] for arm in (*args.arms, "best")}
     goal: dict[str, bool] = {}
-    worse = dict.fromkeys(args.arms, 0)
+    worse = dict.fromkeys((*args.arms, "best"), 0)
     best_changes = 0
     for q in range(1, args.queries + 1):
         challenger, incumbent = learner.next_query()
@@ -99,7 +100,10 @@ def run_seed(args: Args, seed: int) -> list[dict]:
         learner.tell(verdict, teacher=teacher.teacher_id)
         best_changes += q > 1 and verdict == "a"  # the challenger became the best
         best = learner._best().demo
-        truth["best"].append(float(sc.utility(best)))
+        u_best = float(sc.utility(best))
+        if q > 1 and verdict == "a" and u_best < truth["best"][-1]:
+            worse["best"] += 1
+        truth["best"].append(u_best)
         goal["best"] = bool(sc.goal_met(best))
         for arm, dep in deps.items():
             rec = dep.after_answer(learner, q)
@@ -142,7 +146,7 @@ def table(rows: list[dict], arms: list[str]) -> str:
         rs = [r for r in rows if r["arm"] == arm]
         med = {k: float(np.median([r[k] for r in rs])) for k in ("final_utility", "switches")}
         dec = "-" if arm == "best" else f"{np.median([r['decisions'] for r in rs]):g}"
-        worse = "-" if arm == "best" else str(sum(r["worse_switches"] for r in rs))
+        worse = str(sum(r["worse_switches"] for r in rs))
         lines.append(
             f"| {arm} | {med['final_utility']:.3g} | {med['switches']:g} | {dec} | {worse} "
             f"| {sum(r['goal_met'] for r in rs)}/{len(rs)} |"

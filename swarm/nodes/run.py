@@ -18,8 +18,9 @@ The run directory holds ``run.json`` (the configuration and the plugin modules l
 loaded),
 ``archive.sqlite`` (every robot's archive, a robot column; `swarm.nodes.store`) and
 ``metrics.csv`` (long format, one row per robot per accepted answer: ``scenario, learner,
-teacher, seed, robot, query, true_utility, estimated_utility, goal_met, teacher_error_rate``
-and a ``competence:<teacher>`` column per teacher).
+teacher, seed, robot, query, true_utility, estimated_utility, goal_met, teacher_error_rate``,
+``deployed_true_utility`` with safe deployments (``safe_deploy``), and a
+``competence:<teacher>`` column per teacher).
 """
 
 from __future__ import annotations
@@ -70,7 +71,8 @@ __all__ = [
 ]
 
 METRICS_COLUMNS = REQUIRED_COLUMNS
-"""The fixed columns of ``metrics.csv`` (then ``competence:<teacher>`` columns, sorted)."""
+"""The fixed columns of ``metrics.csv`` (then the optional ones, `swarm.plots.OPTIONAL_COLUMNS`,
+and ``competence:<teacher>`` columns, sorted)."""
 
 
 @dataclass
@@ -338,7 +340,8 @@ def open_client(
 
 
 def write_metrics(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    """Write ``metrics.csv``: the fixed columns, then the sorted ``competence:*`` columns."""
+    """Write ``metrics.csv``: the fixed columns, the optional ones the rows have, then the sorted
+    ``competence:*`` columns (`swarm.plots.write_metrics_csv`)."""
     write_metrics_csv(rows, path)
 
 

@@ -19,19 +19,23 @@ TINY = [
 
 def test_each_arm_deploys_what_learn_with_its_deployment_deploys(tmp_path, capsys):
     out = tmp_path / "rows.jsonl"
-    text = bench.main([*TINY, "--arms", "t", "t-short", "--out", str(out)])
+    # a teacher that errs, so that the best can get worse
+    text = bench.main([*TINY, "--teacher", "novice", "--arms", "t", "t-short", "--out", str(out)])
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     assert [r["arm"] for r in rows] == ["t", "t-short", "best"]
     sc = scenarios.get("arena", horizon=30)
     kw = dict(learner_params={"popsize": 4, "generations": 1})
     for row, steps in zip(rows[:2], (None, 5), strict=True):
         dep = SafeDeployment(episodes=20, bound="t", steps=steps)
-        res = learn(sc, "april", "oracle", 4, 2, deployment=dep, **kw)
+        res = learn(sc, "april", "novice", 4, 2, deployment=dep, **kw)
         assert row["utility"] == res.deployed_true_utility
         assert row["switches"] == res.deploy_switches and row["params"] == dep.params()
         assert row["decisions"] == sum(r["considered"] for r in res.deploy_records)
     assert rows[2]["utility"] == res.true_utility
     assert rows[2]["switches"] == sum(v == "a" for v in res.verdicts[1:])
+    u, v = res.true_utility, res.verdicts
+    lowered = sum(v[q] == "a" and u[q] < u[q - 1] for q in range(1, len(u)))
+    assert rows[2]["worse_switches"] == lowered == 1  # the novice made a worse one the best
     assert text in capsys.readouterr().out
 
 
@@ -50,7 +54,7 @@ def test_table_takes_medians_over_seeds_and_sums_where_it_says():
     ]
     lines = bench.table(rows, ["t"]).splitlines()
     assert lines[2] == "| t | 2 | 2 | 5 | 2 | 1/3 |"
-    assert lines[3] == "| best | 5 | 3 | - | - | 3/3 |"
+    assert lines[3] == "| best | 5 | 3 | - | 0 | 3/3 |"
 
 
 def test_bad_arms_and_parameters_are_refused_before_any_run(capsys):
