@@ -22,6 +22,7 @@ the teacher's; for ``best``, the teacher's wrong answers that made a worse chall
 and the runs whose deployed controller meets the goal at the end.
 
     nice -n 15 .venv/bin/python tools/bench_safe_deploy.py --out docs/results/safe_deploy/arena_oracle.jsonl
+    .venv/bin/python tools/bench_safe_deploy.py --cost --scenario maze   # a decision's cost
 """
 
 from __future__ import annotations
@@ -135,6 +136,35 @@ def run_seed(args: Args, seed: int) -> list[dict]:
     return rows
 
 
+def cost(args: Args, seed: int = 0, queries: int = 6) -> dict[str, float]:
+    """Wall time of the ``exact`` arm's decisions against the learner's own iterations
+    (``next_query``: self-training), medians over ``queries`` answers of one run, and their
+    ratio (both measured in the same run, so the machine's load cancels)."""
+    import time
+
+    sc = scenarios.get(args.scenario, **args.set)
+    learner = make_learner(args.learner, **args.learner_params)
+    teacher = make_teacher(args.teacher, sc, seed=1)
+    problem = PolicySearchProblem(sc, seed=seed)
+    learner.start(problem, np.random.default_rng([seed, 1]))
+    dep = deployment("exact", args)
+    iterations, decisions = [], []
+    for q in range(1, queries + 1):
+        t0 = time.perf_counter()
+        challenger, incumbent = learner.next_query()
+        if q > 1:  # the first pair is two random controllers: no self-training
+            iterations.append(time.perf_counter() - t0)
+        if q == 1:
+            dep.start(problem, incumbent.theta, np.random.default_rng([seed, 3]))
+        learner.tell(teacher.judge(challenger.demo, incumbent.demo))
+        t0 = time.perf_counter()
+        if dep.after_answer(learner, q).considered:
+            decisions.append(time.perf_counter() - t0)
+    it = float(np.median(iterations))
+    dec = float(np.median(decisions)) if decisions else float("nan")
+    return {"iteration_s": it, "decision_s": dec, "ratio": dec / it, "decisions": len(decisions)}
+
+
 def table(rows: list[dict], arms: list[str]) -> str:
     """The markdown table of per-seed ``rows`` (medians over seeds; sums where said)."""
     lines = [
@@ -157,13 +187,20 @@ def table(rows: list[dict], arms: list[str]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_dataclass_args(p, Args, {"set": key_values, "learner_params": key_values})
+    p.add_argument(
+        "--cost",
+        action="store_true",
+        help="only time one decision against one learner iteration (same run), and their ratio",
+    )
     return p
 
 
 def main(argv: list[str] | None = None) -> str:
     """Parse arguments, measure, print and return the markdown table."""
     p = build_parser()
-    args = Args(**vars(p.parse_args(argv)))
+    ns = vars(p.parse_args(argv))
+    only_cost = ns.pop("cost")
+    args = Args(**ns)
     for arm in args.arms:
         if arm not in ARMS:
             p.error(f"unknown arm {arm!r}; expected some of {list(ARMS)}")
@@ -172,6 +209,15 @@ def main(argv: list[str] | None = None) -> str:
             deployment(arm, args)  # the parameters, checked before any run
     except ValueError as err:
         p.error(str(err))
+    if only_cost:
+        c = cost(args)
+        text = (
+            f"one decision ({args.episodes} episodes of the horizon) {c['decision_s']:.2f} s, "
+            f"one {args.learner} iteration {c['iteration_s']:.2f} s: ratio {c['ratio']:.2f} "
+            f"(medians; {c['decisions']} decisions)"
+        )
+        print(f"{args.scenario} {args.set or ''}: {text}")
+        return text
     rows: list[dict] = []
     out = Path(args.out) if args.out else None
     for seed in range(args.first_seed, args.first_seed + args.seeds):

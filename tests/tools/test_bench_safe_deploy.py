@@ -64,3 +64,10 @@ def test_bad_arms_and_parameters_are_refused_before_any_run(capsys):
     with pytest.raises(SystemExit):
         bench.main([*TINY, "--episodes", "12"])
     assert "gives 6 to choose and 6 to test" in capsys.readouterr().err
+
+
+def test_cost_times_decisions_against_iterations(capsys):
+    text = bench.main([*TINY, "--cost"])
+    assert text.startswith("one decision (20 episodes of the horizon)") and "ratio" in text
+    c = bench.cost(bench.Args(set={"horizon": 30}, episodes=20), queries=3)
+    assert c["iteration_s"] > 0 and c["ratio"] == c["decision_s"] / c["iteration_s"]
