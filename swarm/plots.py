@@ -365,10 +365,12 @@ def plot_runs(run_dirs: Sequence[str | Path], out: str | Path) -> list[Path]:
 
     Writes ``learning_curve.png`` (median hidden utility of the current best vs query, 25-75%
     band over seeds, one line per learner x the run's teachers), ``teacher_error_rate.png`` (the
-    measured error rate of each answering teacher vs query) and, when some run has
-    ``competence:<id>`` columns, ``competence.png`` (each robot's competence estimate of each
-    teacher, one line per learner x the run's teachers x estimated teacher). One panel per
-    scenario. Runs with the same scenario, learner and teachers are pooled as seeds.
+    measured error rate of each answering teacher vs query), when some run has a
+    ``deployed_true_utility`` column (a safe deployment), ``deployed.png`` (the best's and the
+    deployed controller's hidden utility, two lines per learner x the run's teachers), and, when
+    some run has ``competence:<id>`` columns, ``competence.png`` (each robot's competence
+    estimate of each teacher, one line per learner x the run's teachers x estimated teacher).
+    One panel per scenario. Runs with the same scenario, learner and teachers are pooled as seeds.
 
     Args:
         run_dirs: run directories, each holding ``metrics.csv`` (a path to a ``.csv`` file is
@@ -400,6 +402,23 @@ def plot_runs(run_dirs: Sequence[str | Path], out: str | Path) -> list[Path]:
             lambda k: f"{k[1]} / {k[2]}",
         ),
     ]
+    deployed = curves(rows, "deployed_true_utility", by=_BY_RUN)
+    deployed = {k: c for k, c in deployed.items() if not np.all(np.isnan(c.median))}
+    if deployed:
+        best = curves(rows, "true_utility", by=_BY_RUN)
+        pairs: dict[tuple, Curve] = {}
+        for k, c in deployed.items():
+            pairs[(*k, "best")] = best[k]
+            pairs[(*k, "deployed")] = c
+        written.append(
+            _plot(
+                outdir / "deployed.png",
+                pairs,
+                "hidden utility",
+                "best and deployed (safe switches)",
+                lambda k: f"{k[1]} / {k[2]}: {k[3]}",
+            )
+        )
     comp_cols = sorted({c for r in rows for c in r if c.startswith(COMPETENCE_PREFIX)})
     if comp_cols:
         groups: dict[tuple, Curve] = {}

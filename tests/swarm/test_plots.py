@@ -205,3 +205,24 @@ def test_the_deployed_utility_column_round_trips_after_the_required_ones(tmp_pat
     assert header == [*REQUIRED_COLUMNS, "deployed_true_utility", "competence:alice"]
     back = read_metrics_csv(path)
     assert back[2]["deployed_true_utility"] == 0.5 and math.isnan(back[1]["deployed_true_utility"])
+
+
+def test_plot_runs_draws_best_and_deployed_when_a_run_deployed_safely(tmp_path):
+    rows = [dict(r, deployed_true_utility=0.5 * r["true_utility"]) for r in _rows()]
+    write_metrics_csv(rows, tmp_path / "safe" / "metrics.csv")
+    write_metrics_csv(_rows(), tmp_path / "plain" / "metrics.csv")  # one without: not drawn
+    written = plot_runs([tmp_path / "safe"], tmp_path / "out")
+    assert [p.name for p in written] == [
+        "learning_curve.png",
+        "teacher_error_rate.png",
+        "deployed.png",
+    ]
+    img = imread(written[2])
+    assert img.shape[:2] == (400, 640) and (img[..., :3] < 0.5).any()
+    # the deployed curve is the column's quartiles over seeds: half the best's here
+    c = curves(read_metrics_csv(tmp_path / "safe" / "metrics.csv"), "deployed_true_utility")
+    np.testing.assert_allclose(c[("maze", "april", "oracle")].median, [1.25, 0.25])
+    assert [p.name for p in plot_runs([tmp_path / "plain"], tmp_path / "o2")] == [
+        "learning_curve.png",
+        "teacher_error_rate.png",
+    ]
