@@ -3,27 +3,27 @@ competence estimates.
 
 ``metrics.csv`` is in long format, one row per (seed, learner, teacher, robot, query):
 
-=======================  =================================================================
-column                   meaning
-=======================  =================================================================
-``scenario``             scenario name
-``learner``              learner name (``april``, ``ibps``, ...)
-``teacher``              the teacher who answered that query, e.g. ``novice`` (in a
-                         ``swarm learn`` run always the run's one teacher; in a
-                         ``swarm run`` swarm, whichever of its teachers answered)
-``seed``                 integer seed of the run
-``robot``                robot id (e.g. ``robot_0``)
-``query``                query counter (integer)
-``true_utility``         hidden utility of the robot's current best after that query
-``estimated_utility``    the robot's own estimate of it (empty or ``nan``: none)
-``goal_met``             1 if the current best meets the scenario's goal, else 0
-``teacher_error_rate``   measured fraction of wrong answers of the teacher so far (or nan)
-``deployed_true_utility`` optional: hidden utility of the controller the robot has
-                         deployed after that query, with a safe deployment
-                         (``swarm.safety.deploy``; ``--safe-deploy``)
-``competence:<id>``      optional, any number of them: the robot's estimate of teacher
-                         ``<id>``'s competence (e.g. estimated delta or P(correct))
-=======================  =================================================================
+===========================  =================================================================
+column                       meaning
+===========================  =================================================================
+``scenario``                 scenario name
+``learner``                  learner name (``april``, ``ibps``, ...)
+``teacher``                  the teacher who answered that query, e.g. ``novice`` (in a
+                             ``swarm learn`` run always the run's one teacher; in a
+                             ``swarm run`` swarm, whichever of its teachers answered)
+``seed``                     integer seed of the run
+``robot``                    robot id (e.g. ``robot_0``)
+``query``                    query counter (integer)
+``true_utility``             hidden utility of the robot's current best after that query
+``estimated_utility``        the robot's own estimate of it (empty or ``nan``: none)
+``goal_met``                 1 if the current best meets the scenario's goal, else 0
+``teacher_error_rate``       measured fraction of wrong answers of the teacher so far (or nan)
+``deployed_true_utility``    optional: hidden utility of the controller the robot has
+                             deployed after that query, with a safe deployment
+                             (``swarm.safety.deploy``; ``--safe-deploy``)
+``competence:<id>``          optional, any number of them: the robot's estimate of teacher
+                             ``<id>``'s competence (e.g. estimated delta or P(correct))
+===========================  =================================================================
 
 A run's *teachers* are the teachers of all its rows joined by ``+`` (``t0-expert+t2-novice``):
 learning curves and competence estimates are grouped by (scenario, learner, teachers), since in a
@@ -331,6 +331,25 @@ def _plot(
     return path
 
 
+def _deployed_pairs(rows: Sequence[Mapping[str, object]]) -> dict[tuple, Curve]:
+    """``{(*group, "best" | "deployed"): Curve}`` for the groups (`_BY_RUN`) with a deployed
+    controller's utility; the best's curve is over the same rows (runs without a deployment
+    pooled in the group are left out of both)."""
+    deploying = [
+        r
+        for r in rows
+        if not math.isnan(
+            _float(r.get("deployed_true_utility"), "deployed_true_utility", "a metrics row")
+        )
+    ]
+    best = curves(deploying, "true_utility", by=_BY_RUN)
+    pairs: dict[tuple, Curve] = {}
+    for k, c in curves(deploying, "deployed_true_utility", by=_BY_RUN).items():
+        pairs[(*k, "best")] = best[k]
+        pairs[(*k, "deployed")] = c
+    return pairs
+
+
 def read_runs(run_dirs: Sequence[str | Path]) -> list[dict]:
     """The ``metrics.csv`` rows of several run directories, each with a ``teachers`` key: the
     teachers of all that run's rows, sorted and joined by ``+``.
@@ -402,14 +421,8 @@ def plot_runs(run_dirs: Sequence[str | Path], out: str | Path) -> list[Path]:
             lambda k: f"{k[1]} / {k[2]}",
         ),
     ]
-    deployed = curves(rows, "deployed_true_utility", by=_BY_RUN)
-    deployed = {k: c for k, c in deployed.items() if not np.all(np.isnan(c.median))}
-    if deployed:
-        best = curves(rows, "true_utility", by=_BY_RUN)
-        pairs: dict[tuple, Curve] = {}
-        for k, c in deployed.items():
-            pairs[(*k, "best")] = best[k]
-            pairs[(*k, "deployed")] = c
+    pairs = _deployed_pairs(rows)
+    if pairs:
         written.append(
             _plot(
                 outdir / "deployed.png",

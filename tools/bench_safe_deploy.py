@@ -31,6 +31,7 @@ import argparse
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -67,13 +68,15 @@ class Args:
 
 def deployment(arm: str, args: Args) -> SafeDeployment:
     """The arm's deployment (unstarted)."""
-    common = dict(episodes=args.episodes, sigma=args.sigma, delta=args.delta, baseline="paired")
+    common: dict[str, Any] = dict(
+        episodes=args.episodes, sigma=args.sigma, delta=args.delta, baseline="paired"
+    )
     if arm == "exact":
-        return SafeDeployment(bound="thomas", **common)  # type: ignore[arg-type]
+        return SafeDeployment(bound="thomas", **common)
     if arm == "t":
-        return SafeDeployment(bound="t", **common)  # type: ignore[arg-type]
+        return SafeDeployment(bound="t", **common)
     if arm == "t-short":
-        return SafeDeployment(bound="t", steps=args.short_steps, **common)  # type: ignore[arg-type]
+        return SafeDeployment(bound="t", steps=args.short_steps, **common)
     raise ValueError(f"unknown arm {arm!r}; expected one of {list(ARMS)}")
 
 

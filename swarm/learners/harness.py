@@ -262,6 +262,7 @@ def learn(
         from swarm.safety.deploy import check_deployable
 
         check_deployable(lrn, deployment)
+        deployment._check_samples(deployment.steps or sc.horizon)
         if descriptor != "sensorimotor":
             raise ValueError(
                 "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a "

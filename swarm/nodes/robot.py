@@ -1514,9 +1514,9 @@ class RobotHost:
             if node.deploy_rows:
                 deployments.extend(node.deploy_rows)
                 node.deploy_rows = []
-        self.store.add_metrics(rows)
-        if deployments:
+        if deployments:  # first: a stored metrics row never reports an unstored switch
             self.store.add_deployments(deployments)
+        self.store.add_metrics(rows)
         return [row for _, _, row in rows]
 
     def _refresh_status(self, force: bool = False) -> None:

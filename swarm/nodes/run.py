@@ -147,7 +147,12 @@ class RunConfig:
         # its hyperparameters, and whether its model holds for the descriptor
         check_descriptor_for(make_learner(self.learner, **self.learner_params), self.descriptor)
         if self.safe_deploy is not None:
-            self.deployment()  # validates the parameters, the learner and the descriptor
+            # validates the parameters, the learner and the descriptor; the given keys are kept
+            # as plain Python values (numpy numbers, tuples: run.json is JSON)
+            deployment = self.deployment()
+            assert deployment is not None  # safe_deploy is given
+            plain = deployment.params()
+            self.safe_deploy = {k: plain[k] for k in self.safe_deploy}
         for spec in self.teachers:
             make_teacher(spec, self.scenario_obj, seed=0)  # validates the spec
 
@@ -168,6 +173,8 @@ class RunConfig:
             )
         deployment = SafeDeployment.from_params(self.safe_deploy)
         check_deployable(make_learner(self.learner, **self.learner_params), deployment)
+        steps = deployment.steps
+        deployment._check_samples(steps if steps is not None else self.scenario_obj.horizon)
         return deployment
 
     @property

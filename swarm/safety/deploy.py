@@ -11,8 +11,8 @@ current best whenever the teacher prefers a challenger. What the robot *runs* is
 
 1. collects ``episodes`` fresh episodes of ``theta_dep`` (:func:`collect_episodes`; on a real
    robot, the experience it gathered since the last decision);
-2. reads the learner's utility ``w`` on the sensori-motor histogram (:func:`utility_weights`: the
-   learner's own ``estimated_utility``, which is linear for APRIL, PPL and IBPS);
+2. reads the learner's utility ``w`` on the sensori-motor histogram (:func:`utility_weights`:
+   APRIL's and PPL's Ranking-SVM on every answer so far, IBPS's posterior mean);
 3. runs HCPI on the segment from ``theta_dep`` to the best (:func:`safe_step`: half the episodes
    choose how far, the other half test the choice);
 4. switches only when the test passes.
@@ -87,6 +87,14 @@ MAX_SAMPLES = 4_000_000
 the maze's 400 steps, about 0.5 GB of observations for two robots."""
 
 
+def _check_fractions(fractions: object) -> tuple[float, ...]:
+    """`safe_step`'s ``steps`` check, its error naming this parameter, ``fractions``."""
+    try:
+        return tuple(float(s) for s in _check_steps(fractions))
+    except ValueError as err:
+        raise ValueError(str(err).replace("steps must", "fractions must", 1)) from None
+
+
 def check_deployable(learner: PreferenceLearner, deployment: object) -> None:
     """Refuse, before any work, a deployment the learner cannot drive.
 
@@ -147,8 +155,9 @@ def utility_weights(learner: PreferenceLearner) -> np.ndarray | None:
         d = int(problem.descriptor_dim)
         eye = np.eye(d)
         w = np.array([learner.estimated_utility(eye[i]) for i in range(d)], dtype=np.float64)
-        if np.all(np.isfinite(w)) and getattr(learner, "best_", None) is not None:
-            phi = np.asarray(learner.best_.phi, dtype=np.float64)  # type: ignore[union-attr]
+        best = getattr(learner, "best_", None)
+        if np.all(np.isfinite(w)) and best is not None:
+            phi = np.asarray(best.phi, dtype=np.float64)
             u = float(learner.estimated_utility(phi))
             scale = 1e-9 * (1.0 + float(np.abs(w).max()))
             if not math.isfinite(u) or abs(u - float(phi @ w)) > scale:
@@ -243,7 +252,7 @@ class SafeDeployment:
             raise ValueError(f"bound must be one of {SWITCH_BOUNDS}, got {self.bound!r}")
         if self.baseline not in SWITCH_BASELINES:
             raise ValueError(f"baseline must be one of {SWITCH_BASELINES}, got {self.baseline!r}")
-        self.fractions = tuple(float(s) for s in _check_steps(self.fractions))
+        self.fractions = _check_fractions(self.fractions)
         self.select_fraction = check_number("select_fraction", self.select_fraction)
         if not self.select_fraction < 1.0:
             raise ValueError(f"select_fraction must be in (0, 1), got {self.select_fraction!r}")
@@ -278,7 +287,7 @@ class SafeDeployment:
             )
         kw = dict(params)
         if "fractions" in kw:
-            kw["fractions"] = tuple(_check_steps(kw["fractions"]))
+            kw["fractions"] = _check_fractions(kw["fractions"])
         return cls(**kw)  # type: ignore[arg-type]
 
     def params(self) -> dict[str, object]:

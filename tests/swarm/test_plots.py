@@ -226,3 +226,17 @@ def test_plot_runs_draws_best_and_deployed_when_a_run_deployed_safely(tmp_path):
         "learning_curve.png",
         "teacher_error_rate.png",
     ]
+
+
+def test_the_best_beside_the_deployed_is_over_the_deploying_runs_only():
+    from swarm.plots import _deployed_pairs
+
+    safe = [dict(r, teachers="oracle", deployed_true_utility=0.0) for r in _rows() if r["seed"] < 2]
+    plain = [dict(r, teachers="oracle") for r in _rows() if r["seed"] >= 2]
+    pairs = _deployed_pairs(safe + plain)
+    key = ("maze", "april", "oracle")
+    # seeds 0 and 1 only: at query 1 values 1 and 2 (median 1.5), at query 2 values 0 and 0
+    np.testing.assert_allclose(pairs[(*key, "best")].median, [1.5, 0.0])
+    assert list(pairs[(*key, "best")].n_seeds) == [2, 2]
+    np.testing.assert_allclose(pairs[(*key, "deployed")].median, [0.0, 0.0])
+    assert _deployed_pairs(plain) == {}

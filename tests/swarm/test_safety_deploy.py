@@ -157,8 +157,8 @@ def test_utility_weights_are_the_learners_own_model(linear_maze):
         ({"baseline": 0.3}, "baseline must be one of ('upper', 'paired', 'estimate')"),
         ({"select_fraction": 1.0}, "select_fraction must be in (0, 1)"),
         ({"every": 0}, "every must be an integer >= 1"),
-        ({"fractions": []}, "steps must be a non-empty sequence"),
-        ({"fractions": [0.5, -1]}, "steps must be a non-empty sequence"),
+        ({"fractions": []}, "fractions must be a non-empty sequence"),
+        ({"fractions": [0.5, -1]}, "fractions must be a non-empty sequence"),
         ({"episodes_": 3}, "unknown deployment parameter(s) ['episodes_']; expected some of"),
     ],
 )
@@ -301,3 +301,19 @@ def test_a_collapsed_bound_is_null_in_the_json():
     res.deploy_records = [{"query": 1, "lower_bound": -math.inf, "ess": math.nan}]
     d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
     assert d["deploy_records"] == [{"query": 1, "lower_bound": None, "ess": None}]
+
+
+def test_sizes_and_fractions_are_refused_with_their_own_names_before_any_rollout():
+    from swarm.nodes.run import RunConfig
+
+    with pytest.raises(ValueError, match="fractions must be a non-empty sequence"):
+        SafeDeployment.from_params({"fractions": [0]})
+    # 10,001 episodes of the arena's 400 steps: more than a decision may collect
+    with pytest.raises(ValueError, match=r"episodes x steps must be <= 4000000.* 10001 x 400"):
+        RunConfig(scenario="arena", safe_deploy={"episodes": 10001})
+    with pytest.raises(ValueError, match=r"10001 x 400"):
+        learn("arena", "april", "oracle", 1, 0, deployment=SafeDeployment(episodes=10001))
+    config = RunConfig(scenario="arena", safe_deploy={"episodes": np.int64(100), "sigma": 1})
+    assert config.safe_deploy == {"episodes": 100, "sigma": 1.0}
+    assert type(config.safe_deploy["episodes"]) is int
+    assert RunConfig(**json.loads(json.dumps(config.to_json()))) == config
