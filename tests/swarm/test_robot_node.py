@@ -690,19 +690,27 @@ def test_rejections_name_at_most_256_senders_so_the_status_reply_stays_small(one
     assert len(node.status_bytes) < 256 * 80
 
 
-def test_resume_rebuilds_the_learner_from_the_archive(tmp_path):
-    node = april_node("r1", max_queries=4)
-    net = Net(tmp_path, [node])
+def _run_with_an_oracle(net: Net) -> None:
+    """Step the host, with an oracle teacher "alice" on the other bus, until every robot is
+    done (wall-clock deadlines)."""
+    pool = TeacherPool(
+        net.other, S, [make_teacher("oracle", SC, seed=0, teacher_id="alice")], scenario="arena"
+    ).start()
     try:
-        pool = TeacherPool(
-            net.other, S, [make_teacher("oracle", SC, seed=0, teacher_id="alice")], scenario="arena"
-        ).start()
         net.clock.t = __import__("time").time()
         while not net.host.done:
             net.host.step(0)
             net.clock.t = __import__("time").time()
             pool.poll(0)
+    finally:
         pool.stop()
+
+
+def test_resume_rebuilds_the_learner_from_the_archive(tmp_path):
+    node = april_node("r1", max_queries=4)
+    net = Net(tmp_path, [node])
+    try:
+        _run_with_an_oracle(net)
         lrn = node.brain.learner
         constraints = lrn.archive_.constraints.copy()
         best = lrn.best_.theta.copy()
@@ -1162,15 +1170,7 @@ def test_a_deploying_robot_stores_its_certified_switches_and_resumes_them(tmp_pa
     node = _deploying_node()
     net = Net(tmp_path, [node])
     try:
-        pool = TeacherPool(
-            net.other, S, [make_teacher("oracle", SC, seed=0, teacher_id="alice")], scenario="arena"
-        ).start()
-        net.clock.t = __import__("time").time()
-        while not net.host.done:
-            net.host.step(0)
-            net.clock.t = __import__("time").time()
-            pool.poll(0)
-        pool.stop()
+        _run_with_an_oracle(net)
         dep = node.deployment
         stored = net.store.deployments("r1")
         metrics = net.store.metrics()
@@ -1264,18 +1264,10 @@ def test_a_robot_whose_gate_fails_keeps_learning_and_says_why(tmp_path):
         deployment=SafeDeployment(episodes=20, steps=5, bound="t"),
     )
     net = Net(tmp_path, [node])
-    pool = TeacherPool(
-        net.other, S, [make_teacher("oracle", SC, seed=0, teacher_id="alice")], scenario="arena"
-    ).start()
     try:
-        net.clock.t = __import__("time").time()
-        while not net.host.done:
-            net.host.step(0)
-            net.clock.t = __import__("time").time()
-            pool.poll(0)
+        _run_with_an_oracle(net)
         assert node.n_answers == 4 and len(net.store.metrics()) == 4
     finally:
-        pool.stop()
         net.close()
     dep = node.deployment
     failed = [r for r in dep.records_ if r.reason.startswith("no decision: ValueError")]

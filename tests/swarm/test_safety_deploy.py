@@ -169,20 +169,7 @@ def test_bad_parameters_are_refused_naming_them(params, message):
 
 
 def test_from_params_takes_every_named_parameter():
-    dep = SafeDeployment.from_params(
-        {
-            "sigma": 1.0,
-            "episodes": 30,
-            "steps": 5,
-            "delta": 0.1,
-            "bound": "t",
-            "baseline": "upper",
-            "every": 3,
-            "select_fraction": 0.25,
-            "fractions": [0.5, 0.1],
-        }
-    )
-    assert dep.params() == {
+    given = {
         "sigma": 1.0,
         "episodes": 30,
         "steps": 5,
@@ -193,6 +180,8 @@ def test_from_params_takes_every_named_parameter():
         "select_fraction": 0.25,
         "every": 3,
     }
+    dep = SafeDeployment.from_params(given)
+    assert dep.params() == given and dep.fractions == (0.5, 0.1)
     assert set(dep.params()) == {*DEPLOY_PARAMS, "fractions"}
 
 
