@@ -104,7 +104,7 @@ def _num(x: float | None, fmt: str = ".3g") -> str:
 
 def status_lines(report: StatusReport) -> list[str]:
     """Readable lines: one per robot (iteration, archive size, answers and rejections per
-    teacher, competence estimates, utilities), then one per refused reply (its key quoted, so a
+    teacher, competence estimates, utilities, and a safe deployment's switches), then one per refused reply (its key quoted, so a
     key with a newline cannot pass for a robot's line; at most `MAX_REFUSED_SHOWN`)."""
     lines = []
     for s in report.statuses:
@@ -112,11 +112,18 @@ def status_lines(report: StatusReport) -> list[str]:
         rejected = ", ".join(f"{t} {n}" for t, n in sorted(s.rejections.items())) or "none"
         competence = ", ".join(f"{t} {c:.2f}" for t, c in sorted(s.competence.items())) or "-"
         known = s.extra.get("utility_known", 1.0) != 0.0
+        deployed = ""
+        if "deploy_switches" in s.extra:  # a robot with a safe deployment
+            deployed = (
+                f", deployed: {_num(s.extra['deploy_switches'], 'g')} switches in "
+                f"{_num(s.extra.get('deploy_decisions'), 'g')} decisions, hidden utility "
+                f"{_num(s.extra.get('deployed_true_utility'))}"
+            )
         lines.append(
             f"{s.robot}: iteration {s.iteration}, archive {s.archive_size}, "
             f"answers {sum(s.answers.values())} ({answers}), rejected {rejected}, "
             f"competence {competence}, estimated utility {_num(s.utility) if known else '-'}, "
-            f"hidden utility {_num(s.true_utility)}"
+            f"hidden utility {_num(s.true_utility)}{deployed}"
         )
     shown = report.refused[:MAX_REFUSED_SHOWN]
     lines += [f"refused a reply on {key!r}: {why}" for key, why in shown]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import msgspec
 import pytest
 
 from protocol import keys
@@ -151,3 +152,12 @@ def test_status_lines_of_a_report_by_hand():
         "estimated utility 0.25, hidden utility 1.5",
         "refused a reply on 'swarm/x/status/r9': bad",
     ]
+    # a robot with a safe deployment: its switches, decisions and deployed utility (once known)
+    d = msgspec.structs.replace(s, extra={"deploy_switches": 2.0, "deploy_decisions": 9.0})
+    line = status_lines(StatusReport("swarm/x/status/*", [d], []))[0]
+    assert line.endswith(
+        "hidden utility 1.5, deployed: 2 switches in 9 decisions, hidden utility -"
+    )
+    d = msgspec.structs.replace(d, extra={**d.extra, "deployed_true_utility": 0.125})
+    line = status_lines(StatusReport("swarm/x/status/*", [d], []))[0]
+    assert line.endswith("deployed: 2 switches in 9 decisions, hidden utility 0.125")
