@@ -261,13 +261,7 @@ def learn(
     if deployment is not None:  # refused before any rollout
         from swarm.safety.deploy import check_deployable
 
-        check_deployable(lrn, deployment)
-        deployment._check_samples(deployment.steps or sc.horizon)
-        if descriptor != "sensorimotor":
-            raise ValueError(
-                "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a "
-                f"sum of per-step rewards w[c(s_t)] / T; got {descriptor!r}"
-            )
+        check_deployable(lrn, deployment, descriptor=descriptor, horizon=sc.horizon)
     if isinstance(teacher, SimulatedTeacher):
         own = getattr(teacher.utility, "__self__", None)
         if isinstance(own, Scenario) and own != sc:

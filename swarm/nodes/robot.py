@@ -610,22 +610,10 @@ class RobotNode:
             )
             if first is not None:
                 self._start_deployment(first, len(events))
-                if deployments:
-                    n, _query, theta = deployments[-1]
-                    arr = np.asarray(theta, dtype=np.float64)
-                    if arr.shape != first.shape or not np.all(np.isfinite(arr)):
-                        raise ValueError(
-                            f"robot {self.robot_id!r}: stored deployment {n} must be "
-                            f"{first.size} finite weights (the robot's controller), got "
-                            f"{arr.size} weights{'' if np.all(np.isfinite(arr)) else ', not all finite'}"
-                        )
-                    if [k for k, _, _ in deployments] != list(range(1, len(deployments) + 1)):
-                        raise ValueError(
-                            f"robot {self.robot_id!r}: stored deployments must be numbered 1, "
-                            f"2, ..., got {[k for k, _, _ in deployments][:10]}"
-                        )
-                    self.deployment.deployed_ = arr.copy()
-                    self.deployment.n_switches_ = len(deployments)
+                try:
+                    self.deployment.restore_switches(deployments)
+                except ValueError as err:
+                    raise ValueError(f"robot {self.robot_id!r}: {err}") from None
             elif deployments:
                 raise ValueError(
                     f"robot {self.robot_id!r}: the archive holds deployments but no answer to "
@@ -785,14 +773,14 @@ class RobotNode:
         if pair.a is None:
             return
         try:
-            if not hasattr(dep, "deployed_"):  # the first pair's incumbent is deployed first
+            if not dep.started:  # the first pair's incumbent is deployed first
                 self._start_deployment(pair.a.theta, 0)
             rec = dep.after_answer(self.brain.learner, self.n_answers)
         except Exception as err:  # noqa: BLE001  (the gate never stops the robot's loop)
             why = f"{type(err).__name__}: {err}"
             logger.warning("robot %s: safe deployment failed: %s", self.robot_id, why)
             self.last_error = f"safe deployment: {why}"
-            if hasattr(dep, "deployed_"):
+            if dep.started:
                 dep.record_failure(self.n_answers, why)
             return
         if rec.deployed:
@@ -805,7 +793,7 @@ class RobotNode:
         """``(hidden utility, goal met 0/1)`` of the deployed controller (nan, nan without a
         started deployment or a known truth); computed once per switch."""
         dep = self.deployment
-        if dep is None or self.truth is None or not hasattr(dep, "deployed_"):
+        if dep is None or self.truth is None or not dep.started:
             return math.nan, math.nan
         if self._deployed_truth is None:
             demo = dep.deployed_demo()
@@ -1115,10 +1103,9 @@ class RobotNode:
         dep = self.deployment
         if dep is None:
             return {}
-        started = hasattr(dep, "deployed_")
         out = {
-            "deploy_switches": float(dep.n_switches_ if started else 0),
-            "deploy_decisions": float(dep.n_decisions_ if started else 0),
+            "deploy_switches": float(dep.n_switches_),
+            "deploy_decisions": float(dep.n_decisions_),
         }
         truth = self.deployed_truth()[0]
         if math.isfinite(truth):  # a status number is finite: absent until known

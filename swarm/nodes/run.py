@@ -166,15 +166,13 @@ class RunConfig:
             raise ValueError(
                 f"safe_deploy must be a dict of parameters or None, got {self.safe_deploy!r}"
             )
-        if self.descriptor != "sensorimotor":
-            raise ValueError(
-                "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a "
-                f"sum of per-step rewards w[c(s_t)] / T; got {self.descriptor!r}"
-            )
         deployment = SafeDeployment.from_params(self.safe_deploy)
-        check_deployable(make_learner(self.learner, **self.learner_params), deployment)
-        steps = deployment.steps
-        deployment._check_samples(steps if steps is not None else self.scenario_obj.horizon)
+        check_deployable(
+            make_learner(self.learner, **self.learner_params),
+            deployment,
+            descriptor=self.descriptor,
+            horizon=self.scenario_obj.horizon,
+        )
         return deployment
 
     @property
@@ -538,7 +536,7 @@ def run_swarm(
             deployed={
                 n.robot_id: (n.deployed_truth()[0], n.deployment.n_switches_)
                 for n in host.robots
-                if n.deployment is not None and hasattr(n.deployment, "deployed_")
+                if n.deployment is not None and n.deployment.started
             },
         )
     finally:

@@ -104,8 +104,9 @@ def _num(x: float | None, fmt: str = ".3g") -> str:
 
 def status_lines(report: StatusReport) -> list[str]:
     """Readable lines: one per robot (iteration, archive size, answers and rejections per
-    teacher, competence estimates, utilities, and a safe deployment's switches), then one per refused reply (its key quoted, so a
-    key with a newline cannot pass for a robot's line; at most `MAX_REFUSED_SHOWN`)."""
+    teacher, competence estimates, utilities, a safe deployment's switches), then one per
+    refused reply (its key quoted, so a key with a newline cannot pass for a robot's line; at
+    most `MAX_REFUSED_SHOWN`)."""
     lines = []
     for s in report.statuses:
         answers = ", ".join(f"{t} {n}" for t, n in sorted(s.answers.items())) or "none"

@@ -36,7 +36,8 @@ wired here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -65,19 +66,6 @@ __all__ = [
     "utility_weights",
 ]
 
-DEPLOY_PARAMS = (
-    "sigma",
-    "episodes",
-    "steps",
-    "delta",
-    "bound",
-    "baseline",
-    "every",
-    "select_fraction",
-)
-"""The scalar parameters of :class:`SafeDeployment` (``--deploy-params`` also takes
-``fractions``, a list)."""
-
 _MIN_TEST = 10  # safe_switch's default min_episodes: fewer test episodes never deploy
 MAX_SIGMA = 10.0
 """The largest wheel noise taken: commands are clipped to [-1, 1], so beyond a few units the
@@ -95,14 +83,35 @@ def _check_fractions(fractions: object) -> tuple[float, ...]:
         raise ValueError(str(err).replace("steps must", "fractions must", 1)) from None
 
 
-def check_deployable(learner: PreferenceLearner, deployment: object) -> None:
+def _require_sensorimotor(descriptor: object) -> None:
+    if descriptor != "sensorimotor":
+        raise ValueError(
+            "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a sum "
+            f"of per-step rewards w[c(s_t)] / T; got {descriptor!r}"
+        )
+
+
+def check_deployable(
+    learner: PreferenceLearner,
+    deployment: object,
+    *,
+    descriptor: str | None = None,
+    horizon: int | None = None,
+) -> None:
     """Refuse, before any work, a deployment the learner cannot drive.
+
+    Args:
+        learner: the learner (started or not).
+        deployment: the deployment to check.
+        descriptor: the learner's descriptor (default: its started problem's, if any).
+        horizon: the scenario's horizon, the episodes' length when ``deployment.steps`` is
+            None (default: its started problem's scenario's, if any).
 
     Raises:
         ValueError: ``deployment`` is not a :class:`SafeDeployment` (or has a bad parameter),
             the learner has no utility model (``estimated_utility`` is the contract's
-            ``nan``: expert-only, novelty search, random queries), or, once started, its
-            problem's descriptor is not ``sensorimotor``.
+            ``nan``: expert-only, novelty search, random queries), the descriptor is not
+            ``sensorimotor``, or a decision would collect more than `MAX_SAMPLES` steps.
     """
     if not isinstance(deployment, SafeDeployment):
         raise ValueError(f"deployment must be a SafeDeployment, got {type(deployment).__name__}")
@@ -113,15 +122,12 @@ def check_deployable(learner: PreferenceLearner, deployment: object) -> None:
             "deployment needs one (april, ppl, ibps)"
         )
     problem = getattr(learner, "problem_", None)
-    descriptor = getattr(problem, "descriptor", "sensorimotor")
-    if descriptor != "sensorimotor":
-        raise ValueError(
-            "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a sum "
-            f"of per-step rewards w[c(s_t)] / T; got {descriptor!r}"
-        )
     if isinstance(problem, PolicySearchProblem):
-        steps = deployment.steps
-        deployment._check_samples(steps if steps is not None else problem.scenario.horizon)
+        descriptor = problem.descriptor if descriptor is None else descriptor
+        horizon = problem.scenario.horizon if horizon is None else horizon
+    _require_sensorimotor("sensorimotor" if descriptor is None else descriptor)
+    if horizon is not None:
+        deployment._check_samples(deployment.steps if deployment.steps is not None else horizon)
 
 
 def utility_weights(learner: PreferenceLearner) -> np.ndarray | None:
@@ -292,17 +298,14 @@ class SafeDeployment:
 
     def params(self) -> dict[str, object]:
         """The parameters, JSON-ready (``fractions`` as a list)."""
-        return {
-            "sigma": self.sigma,
-            "episodes": self.episodes,
-            "steps": self.steps,
-            "delta": self.delta,
-            "bound": self.bound,
-            "baseline": self.baseline,
-            "fractions": list(self.fractions),
-            "select_fraction": self.select_fraction,
-            "every": self.every,
-        }
+        out: dict[str, object] = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        out["fractions"] = list(self.fractions)
+        return out
+
+    @property
+    def started(self) -> bool:
+        """Whether :meth:`start` has deployed a first controller."""
+        return hasattr(self, "deployed_")
 
     def start(
         self, problem: PolicySearchProblem, theta: np.ndarray, rng: np.random.Generator
@@ -321,11 +324,7 @@ class SafeDeployment:
         """
         if not isinstance(problem, PolicySearchProblem):
             raise ValueError(f"problem must be a PolicySearchProblem, got {type(problem).__name__}")
-        if problem.descriptor != "sensorimotor":
-            raise ValueError(
-                "safe deployment needs the sensorimotor descriptor, whose utility w . phi is a "
-                f"sum of per-step rewards w[c(s_t)] / T; got {problem.descriptor!r}"
-            )
+        _require_sensorimotor(problem.descriptor)
         assert problem.codebook is not None  # fitted for the sensorimotor descriptor
         self._check_samples(self.steps if self.steps is not None else problem.scenario.horizon)
         arr = np.asarray(theta, dtype=np.float64)
@@ -376,7 +375,7 @@ class SafeDeployment:
                 recorded or counted and the deployed controller is unchanged (the generator
                 has moved on).
         """
-        if not hasattr(self, "deployed_"):
+        if not self.started:
             raise ValueError("SafeDeployment is not started: call start(problem, theta, rng)")
         best = learner.best_
         if best is None or np.array_equal(best.theta, self.deployed_):
@@ -417,6 +416,32 @@ class SafeDeployment:
             self._record(query, True, d.deploy, reason, d)
         return self.records_[-1]
 
+    def restore_switches(self, switches: Sequence[tuple[int, int, np.ndarray]]) -> None:
+        """Continue from stored switches ``(n, query, theta)`` (`ArchiveStore.deployments`, in
+        order; none: nothing changes): the last one's controller is deployed.
+
+        Raises:
+            ValueError: not started, switches not numbered 1, 2, ..., or a last controller of
+                the wrong size or not finite.
+        """
+        if not self.started:
+            raise ValueError("SafeDeployment is not started: call start(problem, theta, rng)")
+        if not switches:
+            return
+        numbers = [n for n, _, _ in switches]
+        n, _query, theta = switches[-1]
+        arr = np.asarray(theta, dtype=np.float64)
+        finite = bool(np.all(np.isfinite(arr)))
+        if arr.shape != self.deployed_.shape or not finite:
+            raise ValueError(
+                f"stored deployment {n} must be {self.deployed_.size} finite weights (the "
+                f"robot's controller), got {arr.size} weights{'' if finite else ', not all finite'}"
+            )
+        if numbers != list(range(1, len(switches) + 1)):
+            raise ValueError(f"stored deployments must be numbered 1, 2, ..., got {numbers[:10]}")
+        self.deployed_ = arr.copy()
+        self.n_switches_ = len(switches)
+
     def record_failure(self, query: int, reason: str) -> DeployRecord:
         """Record that the decision after answer ``query`` could not be made (a robot node
         keeps running when its gate raises: `swarm.nodes.robot.RobotNode`)."""
@@ -428,3 +453,8 @@ class SafeDeployment:
         wheel noise: the same measurement the harness reports for the learner's best (for the
         hidden utility of simulated runs; the learner never sees it)."""
         return self._truth_runner.run(self.deployed_[None], seed=self.problem_.seed)[0]
+
+
+DEPLOY_PARAMS = tuple(f.name for f in fields(SafeDeployment) if f.init and f.name != "fractions")
+"""The scalar parameters of :class:`SafeDeployment` (``--deploy-params`` also takes
+``fractions``, a list)."""
