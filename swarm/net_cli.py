@@ -536,7 +536,7 @@ def _cmd_router(args: argparse.Namespace) -> int:
 
 def _cmd_robots(args: argparse.Namespace) -> int:
     from swarm.nodes.robot import RobotHost
-    from swarm.nodes.run import build_robots, load_config, write_metrics
+    from swarm.nodes.run import build_robots, load_config, write_deploy_decisions, write_metrics
     from swarm.nodes.store import ArchiveStore
 
     _need_endpoint(args)
@@ -591,6 +591,10 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         _say(f"robots {config.ids} up (answers already in the archive: {resumed})")
         host.run(until=stop.is_set, timeout_s=args.timeout)
         write_metrics(Path(out) / "metrics.csv", store.metrics())
+        if config.safe_deploy is not None:
+            write_deploy_decisions(
+                Path(out) / "deploy_decisions.csv", store, [r.robot_id for r in robots]
+            )
         _say(
             f"robots {'done' if host.done else 'stopped'}: "
             f"{ {r.robot_id: r.n_answers for r in robots} } answers, "

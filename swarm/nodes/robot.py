@@ -68,7 +68,7 @@ import math
 import queue
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, cast, runtime_checkable
 
@@ -99,7 +99,7 @@ from swarm.nodes.store import ArchiveStore, StoredEvent, answer_event
 
 if TYPE_CHECKING:
     from protocol.demonstration import Demonstration
-    from swarm.safety.deploy import SafeDeployment
+    from swarm.safety.deploy import DeployRecord, SafeDeployment
 
 __all__ = [
     "FixedPairBrain",
@@ -556,6 +556,7 @@ class RobotNode:
             check_count("deployment_entropy entries", x, 0) for x in deployment_entropy
         ]
         self.deploy_rows: list[tuple[str, int, int, np.ndarray]] = []
+        self.decision_rows: list[tuple[str, DeployRecord]] = []
         """certified switches not yet stored: ``(robot, n, query, theta)``"""
         self._deployed_truth: tuple[float, float] | None = None
         self._row_head: dict[str, Any] = {
@@ -594,10 +595,12 @@ class RobotNode:
         self,
         events: Iterable[StoredEvent],
         deployments: Sequence[tuple[int, int, np.ndarray]] = (),
+        decisions: Sequence[Mapping[str, Any]] = (),
     ) -> None:
         """Rebuild the learner and counters from the robot's stored archive (``--resume``),
         and, with a deployment, its deployed controller from the stored switches
-        (`ArchiveStore.deployments`; none: the first answer's incumbent)."""
+        (`ArchiveStore.deployments`; none: the first answer's incumbent) and its decision
+        log and count from the stored decisions (`ArchiveStore.deploy_decisions`)."""
         events = list(events)
         if self.deployment is not None:
             first = next(
@@ -612,12 +615,13 @@ class RobotNode:
                 self._start_deployment(first, len(events))
                 try:
                     self.deployment.restore_switches(deployments)
+                    self.deployment.restore_records(decisions)
                 except ValueError as err:
                     raise ValueError(f"robot {self.robot_id!r}: {err}") from None
-            elif deployments:
+            elif deployments or decisions:
                 raise ValueError(
-                    f"robot {self.robot_id!r}: the archive holds deployments but no answer to "
-                    "start the deployment from"
+                    f"robot {self.robot_id!r}: the archive holds deployments or deploy "
+                    "decisions but no answer to start the deployment from"
                 )
         for ev in events:
             if ev.kind == "answer":
@@ -781,8 +785,9 @@ class RobotNode:
             logger.warning("robot %s: safe deployment failed: %s", self.robot_id, why)
             self.last_error = f"safe deployment: {why}"
             if dep.started:
-                dep.record_failure(self.n_answers, why)
+                self.decision_rows.append((self.robot_id, dep.record_failure(self.n_answers, why)))
             return
+        self.decision_rows.append((self.robot_id, rec))
         if rec.deployed:
             self.deploy_rows.append(
                 (self.robot_id, dep.n_switches_, self.n_answers, dep.deployed_.copy())
@@ -1494,6 +1499,7 @@ class RobotHost:
         counted an answer, so only they have rows)."""
         rows = []
         deployments = []
+        decisions = []
         for node in self._active.values():
             if node.metrics_rows:
                 rows.extend(node.metrics_rows)
@@ -1501,8 +1507,11 @@ class RobotHost:
             if node.deploy_rows:
                 deployments.extend(node.deploy_rows)
                 node.deploy_rows = []
-        if deployments:  # first: a stored metrics row never reports an unstored switch
-            self.store.add_deployments(deployments)
+            if node.decision_rows:
+                decisions.extend(node.decision_rows)
+                node.decision_rows = []
+        if deployments or decisions:  # first: a stored metrics row never reports an unstored switch
+            self.store.add_deploy_log(deployments, decisions)
         self.store.add_metrics(rows)
         return [row for _, _, row in rows]
 

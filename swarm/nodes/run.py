@@ -20,11 +20,13 @@ loaded),
 ``metrics.csv`` (long format, one row per robot per accepted answer: ``scenario, learner,
 teacher, seed, robot, query, true_utility, estimated_utility, goal_met, teacher_error_rate``,
 ``deployed_true_utility`` with safe deployments (``safe_deploy``), and a
-``competence:<teacher>`` column per teacher).
+``competence:<teacher>`` column per teacher); with safe deployments also
+``deploy_decisions.csv`` (the gate's outcome after each answer, `write_deploy_decisions`).
 """
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import math
@@ -47,7 +49,7 @@ from swarm.learners.base import check_descriptor_for
 from swarm.learners.harness import LEARNERS, make_learner, make_teacher
 from swarm.learners.problem import PolicySearchProblem, check_descriptor
 from swarm.nodes.robot import LearnerBrain, RobotHost, RobotNode, StepReport
-from swarm.nodes.store import ArchiveStore
+from swarm.nodes.store import DECISION_FIELDS, ArchiveStore
 from swarm.plots import REQUIRED_COLUMNS, write_metrics_csv
 from swarm.plugins import PLUGINS_ENV, loaded_plugins, missing_plugins
 from teachers.node import TeacherPool
@@ -67,6 +69,7 @@ __all__ = [
     "open_client",
     "run_swarm",
     "teacher_ids",
+    "write_deploy_decisions",
     "write_metrics",
 ]
 
@@ -302,7 +305,7 @@ def build_robots(
             deployment=config.deployment(),
             deployment_entropy=[*learner_stream(config.seed, rid), 5],
         )
-        node.restore(store.events(rid), store.deployments(rid))
+        node.restore(store.events(rid), store.deployments(rid), store.deploy_decisions(rid))
         node.incarnation = store.begin_incarnation(rid)
         nodes.append(node)
     return nodes
@@ -349,6 +352,22 @@ def write_metrics(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
     """Write ``metrics.csv``: the fixed columns, the optional ones the rows have, then the sorted
     ``competence:*`` columns (`swarm.plots.write_metrics_csv`)."""
     write_metrics_csv(rows, path)
+
+
+def write_deploy_decisions(path: Path, store: ArchiveStore, robots: Sequence[str]) -> int:
+    """Write ``deploy_decisions.csv``: every stored safe-deployment decision of ``robots``
+    (`ArchiveStore.deploy_decisions`), a row each: ``robot`` then `DECISION_FIELDS` (nan for a
+    step or bound the gate did not compute, ``-inf`` for a bound that collapsed). Returns the
+    number of rows."""
+    n = 0
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(["robot", *DECISION_FIELDS])
+        for rid in robots:
+            for d in store.deploy_decisions(rid):
+                out.writerow([rid, *(d[k] for k in DECISION_FIELDS)])
+                n += 1
+    return n
 
 
 @dataclass
@@ -514,6 +533,10 @@ def run_swarm(
             progress(_progress_line(host, pool))
         rows = store.metrics()
         write_metrics(out / "metrics.csv", rows)
+        if config.safe_deploy is not None:
+            write_deploy_decisions(
+                out / "deploy_decisions.csv", store, [n.robot_id for n in host.robots]
+            )
         per_teacher: dict[str, int] = {}
         for node in host.robots:
             for t, n in node.answers.items():

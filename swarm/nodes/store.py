@@ -22,6 +22,12 @@ Tables:
   then in the learner's order, not incumbent/challenger), else 0. The column was added after
   the first archives were written: opening an archive without it adds it (default 0).
 - ``metrics(robot, query, row)``: the robot's metrics row after its ``query``-th answer, JSON.
+- ``deployments(robot, n, query, theta, at)``: with a safe deployment, the robot's ``n``-th
+  certified switch (1-based), made after its ``query``-th answer, to the weights ``theta``.
+- ``deploy_decisions(robot, query, considered, deployed, step, lower_bound, baseline, ess,
+  reason, direction, at)``: the gate's outcome after the robot's ``query``-th answer (a
+  `swarm.safety.deploy.DeployRecord`; nan as NULL), stored with its switch in one transaction.
+  Archives written before this table have switches without decisions.
 
 Durability: WAL with ``synchronous=NORMAL``. A committed transaction survives the process being
 killed (it is in the WAL file, which the OS holds); only a power loss can drop the last
@@ -35,6 +41,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import sqlite3
 import threading
@@ -47,7 +54,7 @@ from typing import Any, Final
 import msgspec
 import numpy as np
 
-__all__ = ["ArchiveStore", "StoredEvent", "answer_event", "metrics_json"]
+__all__ = ["DECISION_FIELDS", "ArchiveStore", "StoredEvent", "answer_event", "metrics_json"]
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS incarnations (
@@ -81,7 +88,35 @@ CREATE TABLE IF NOT EXISTS deployments (
     robot TEXT NOT NULL, n INTEGER NOT NULL, query INTEGER NOT NULL, theta BLOB NOT NULL,
     at REAL NOT NULL, PRIMARY KEY (robot, n)
 );
+CREATE TABLE IF NOT EXISTS deploy_decisions (
+    robot TEXT NOT NULL,
+    query INTEGER NOT NULL,
+    considered INTEGER NOT NULL CHECK (considered IN (0, 1)),
+    deployed INTEGER NOT NULL CHECK (deployed IN (0, 1)),
+    step REAL,
+    lower_bound REAL,
+    baseline REAL,
+    ess REAL,
+    reason TEXT NOT NULL,
+    direction TEXT NOT NULL,
+    at REAL NOT NULL,
+    PRIMARY KEY (robot, query)
+);
 """
+
+DECISION_FIELDS: Final = (
+    "query",
+    "considered",
+    "deployed",
+    "step",
+    "lower_bound",
+    "baseline",
+    "ess",
+    "reason",
+    "direction",
+)
+"""The columns of a stored safe-deployment decision (`ArchiveStore.deploy_decisions`), in
+order: the fields of `swarm.safety.deploy.DeployRecord`."""
 
 _COLUMNS = (
     "robot",
@@ -426,20 +461,106 @@ class ArchiveStore:
         transaction: the ``n``-th switch (1-based) of ``robot``, made after its ``query``-th
         answer, to the weights ``theta`` (`swarm.safety.deploy.SafeDeployment`). A row whose
         ``(robot, n)`` is stored already is ignored."""
+        self.add_deploy_log(rows)
+
+    @staticmethod
+    def _switch_rows(rows: Iterable[tuple[str, int, int, np.ndarray]]) -> list[tuple[Any, ...]]:
         data = []
         for robot, n, query, theta in rows:
             arr = np.asarray(theta, dtype=np.float64)
             if arr.ndim != 1 or not np.all(np.isfinite(arr)):
                 raise ValueError(f"theta must be a finite vector, got shape {arr.shape}")
             data.append((robot, int(n), int(query), _blob(arr), time.time()))
-        if not data:
+        return data
+
+    def add_deploy_log(
+        self,
+        switches: Iterable[tuple[str, int, int, np.ndarray]],
+        decisions: Iterable[tuple[str, Any]] = (),
+    ) -> None:
+        """Store certified switches (as `add_deployments`) and the decisions they came from in
+        one transaction, so that a stored decision never reports an unstored switch.
+
+        ``decisions``: ``(robot, record)`` pairs, ``record`` with the attributes
+        `DECISION_FIELDS` (a `swarm.safety.deploy.DeployRecord`): one per answer after which
+        the robot's gate was asked. A row whose ``(robot, query)`` is stored already is ignored;
+        a nan float is stored as NULL.
+
+        Raises:
+            ValueError: a switch's theta not a finite vector, or a decision whose ``query`` is
+                not a positive integer, ``considered``/``deployed`` not booleans, or ``reason``
+                / ``direction`` not strings; nothing of the call is stored.
+        """
+        switch_rows = self._switch_rows(switches)
+        now = time.time()
+        decision_rows = []
+        for robot, rec in decisions:
+            vals = [getattr(rec, f) for f in DECISION_FIELDS]
+            query, considered, deployed, *floats, reason, direction = vals
+            if (
+                not isinstance(query, int)
+                or isinstance(query, bool)
+                or query < 1
+                or not all(isinstance(b, (bool, np.bool_)) for b in (considered, deployed))
+                or not isinstance(reason, str)
+                or not isinstance(direction, str)
+            ):
+                raise ValueError(
+                    "a deploy decision must have a positive integer query, boolean considered "
+                    f"and deployed, and string reason and direction, got {dict(zip(DECISION_FIELDS, vals, strict=True))!r}"
+                )
+            nums = [None if math.isnan(x := float(v)) else x for v in floats]
+            decision_rows.append(
+                (robot, query, int(considered), int(deployed), *nums, reason, direction, now)
+            )
+        if not switch_rows and not decision_rows:
             return
         with self._transaction():
-            self._db.executemany(
-                "INSERT OR IGNORE INTO deployments (robot, n, query, theta, at) "
-                "VALUES (?, ?, ?, ?, ?)",
-                data,
+            if switch_rows:
+                self._db.executemany(
+                    "INSERT OR IGNORE INTO deployments (robot, n, query, theta, at) "
+                    "VALUES (?, ?, ?, ?, ?)",
+                    switch_rows,
+                )
+            if decision_rows:
+                self._db.executemany(
+                    f"INSERT OR IGNORE INTO deploy_decisions (robot, {', '.join(DECISION_FIELDS)}, "
+                    f"at) VALUES ({', '.join('?' * (len(DECISION_FIELDS) + 2))})",
+                    decision_rows,
+                )
+
+    def deploy_decisions(self, robot: str) -> list[dict[str, Any]]:
+        """``robot``'s stored safe-deployment decisions, in query order, each a dict of
+        `DECISION_FIELDS` (NULL floats as nan, flags as bools)."""
+        rows = self._db.execute(
+            f"SELECT {', '.join(DECISION_FIELDS)} FROM deploy_decisions WHERE robot = ? "
+            "ORDER BY query",
+            (robot,),
+        )
+        out = []
+        for row in rows:
+            d = dict(zip(DECISION_FIELDS, row, strict=True))
+            ok = (
+                isinstance(d["query"], int)
+                and d["considered"] in (0, 1)
+                and d["deployed"] in (0, 1)
+                and all(
+                    d[f] is None or isinstance(d[f], (int, float))
+                    for f in ("step", "lower_bound", "baseline", "ess")
+                )
+                and isinstance(d["reason"], str)
+                and isinstance(d["direction"], str)
             )
+            if not ok:  # a hand-edited or corrupt row: named
+                raise ValueError(
+                    f"{str(self.path)!r}: deploy decision {d['query']!r} of robot {robot!r} "
+                    f"is not (integer query, 0/1 flags, numbers, text), got {d!r}"
+                )
+            d["considered"], d["deployed"] = bool(d["considered"]), bool(d["deployed"])
+            for f in ("step", "lower_bound", "baseline", "ess"):
+                d[f] = math.nan if d[f] is None else float(d[f])
+            out.append(d)
+        return out
 
     def deployments(self, robot: str) -> list[tuple[int, int, np.ndarray]]:
         """``robot``'s stored switches ``(n, query, theta)``, in order."""

@@ -44,8 +44,9 @@ Two kinds of noise make the deployed controller stochastic (``noise=``):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -530,6 +531,47 @@ class SafeDeployment:
             raise ValueError(f"stored deployments must be numbered 1, 2, ..., got {numbers[:10]}")
         self.deployed_ = arr.copy()
         self.n_switches_ = len(switches)
+
+    def restore_records(self, records: Sequence[Mapping[str, Any]]) -> None:
+        """Continue from stored decisions (`ArchiveStore.deploy_decisions`: dicts of the
+        `DeployRecord` fields, in query order; none: nothing changes): they become
+        ``records_``, and ``n_decisions_`` counts the considered ones. Call after
+        :meth:`restore_switches`.
+
+        Raises:
+            ValueError: not started, a record without a `DeployRecord` field, queries not
+                increasing, a deployed record not considered, or a number of deployed records
+                other than ``n_switches_`` (the switches and decisions are stored together).
+        """
+        if not self.started:
+            raise ValueError("SafeDeployment is not started: call start(problem, theta, rng)")
+        if not records:
+            return
+        names = [f.name for f in fields(DeployRecord)]
+        restored = []
+        for r in records:
+            missing = [k for k in names if k not in r]
+            if missing:
+                raise ValueError(f"stored deploy decision {dict(r)!r} lacks {missing}")
+            restored.append(DeployRecord(**{k: r[k] for k in names}))
+        queries = [r.query for r in restored]
+        if any(b <= a for a, b in zip(queries, queries[1:], strict=False)):
+            raise ValueError(
+                f"stored deploy decisions must have increasing queries, got {queries[:10]}"
+            )
+        odd = [r.query for r in restored if r.deployed and not r.considered]
+        if odd:
+            raise ValueError(
+                f"stored deploy decisions {odd[:10]} deployed without being considered"
+            )
+        switched = sum(r.deployed for r in restored)
+        if switched != self.n_switches_:
+            raise ValueError(
+                f"the stored deploy decisions record {switched} switches, the stored "
+                f"deployments {self.n_switches_}"
+            )
+        self.records_ = restored
+        self.n_decisions_ = sum(r.considered for r in restored)
 
     def record_failure(self, query: int, reason: str) -> DeployRecord:
         """Record that the decision after answer ``query`` could not be made (a robot node

@@ -176,6 +176,58 @@ def test_a_robot_process_killed_and_resumed_loses_and_repeats_nothing(procs, tmp
     assert {a[1].split("-")[0] for a in final} == {"q0", "q1"}
 
 
+def decisions(db: Path) -> list[tuple[str, int, int]]:
+    """``(robot, query, deployed)`` of every stored safe-deployment decision."""
+    con = sqlite3.connect(db, timeout=10)
+    try:
+        q = "SELECT robot, query, deployed FROM deploy_decisions ORDER BY robot, query"
+        return con.execute(q).fetchall()
+    finally:
+        con.close()
+
+
+@pytest.mark.timeout(90)
+def test_a_safely_deploying_robot_killed_and_resumed_keeps_its_decisions(procs, tmp_path):
+    ep = free_endpoint()
+    db = tmp_path / "archive.sqlite"
+    deploy = ["--safe-deploy", "--deploy-params", "episodes=20,steps=5,bound=t"]
+    procs.start("router", "--listen", ep, wait_for="router listening")
+    procs.start(
+        "teach", "--connect", ep, "--id", "alice", "--simulated", "oracle", "--scenario", "arena",
+        wait_for="teacher alice up",
+    )  # fmt: skip
+    robots = procs.start(
+        "robots", "--connect", ep, "--robots", "2", "--queries", "10", "--out", str(tmp_path),
+        *LEARN, *deploy,
+        wait_for="up",
+    )  # fmt: skip
+    assert wait_until(lambda: len(answers(db)) >= 6, 40)
+    robots.kill()  # SIGKILL
+    robots.wait()
+    before = decisions(db)
+    acknowledged = {r: sum(a[0] == r for a in answers(db)) for r in ("r0", "r1")}
+    resumed = procs.start(
+        "robots", "--connect", ep, "--resume", str(tmp_path),
+        wait_for="answers already in the archive",
+    )  # fmt: skip
+    out, _ = resumed.communicate(timeout=60)
+    assert resumed.returncode == 0, out
+    final = decisions(db)
+    assert set(before) <= set(final) and len(final) > len(before)  # kept, and more made
+    con = sqlite3.connect(db)
+    switches = dict(con.execute("SELECT robot, COUNT(*) FROM deployments GROUP BY robot"))
+    con.close()
+    for r in ("r0", "r1"):
+        queries = [q for robot, q, _ in final if robot == r]
+        # one decision per answer, none twice; only a decision not yet stored at the kill
+        # (its answer committed in the same loop step) can be missing
+        assert queries == sorted(set(queries)) and queries[-1] == 10
+        assert set(range(acknowledged[r] + 1, 11)) <= set(queries)
+        assert sum(dep for robot, _, dep in final if robot == r) == switches.get(r, 0)
+    with open(tmp_path / "deploy_decisions.csv") as f:
+        assert len(f.readlines()) == 1 + len(final)
+
+
 @pytest.mark.timeout(60)
 def test_the_hub_restarted_on_its_port_and_the_run_continues(procs, tmp_path):
     ep = free_endpoint()

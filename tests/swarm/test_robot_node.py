@@ -1173,6 +1173,7 @@ def test_a_deploying_robot_stores_its_certified_switches_and_resumes_them(tmp_pa
         _run_with_an_oracle(net)
         dep = node.deployment
         stored = net.store.deployments("r1")
+        decisions = net.store.deploy_decisions("r1")
         metrics = net.store.metrics()
         status = decode(node.status_payload(net.clock.t), Status)
     finally:
@@ -1188,10 +1189,17 @@ def test_a_deploying_robot_stores_its_certified_switches_and_resumes_them(tmp_pa
     assert metrics[-1]["deployed_true_utility"] == node.deployed_truth()[0]
     assert status.extra["deploy_switches"] == dep.n_switches_
     assert status.extra["deployed_true_utility"] == node.deployed_truth()[0]
-    # a restart continues from the last certified controller, not from the learner's best
+    # every decision is stored with its outcome, nan bounds as nan
+    assert [d["query"] for d in decisions] == [r.query for r in dep.records_]
+    for d, r in zip(decisions, dep.records_, strict=True):
+        for k, v in d.items():
+            want = getattr(r, k)
+            assert v == want or (math.isnan(v) and math.isnan(want)), (k, v, want)
+    # a restart continues from the last certified controller, not from the learner's best,
+    # with the decision log and count of before
     with ArchiveStore(tmp_path / "archive.sqlite") as store:
         again = _deploying_node()
-        again.restore(store.events("r1"), store.deployments("r1"))
+        again.restore(store.events("r1"), store.deployments("r1"), store.deploy_decisions("r1"))
         events = store.events("r1")
         theta = dep.deployed_
         for rows, why in (
@@ -1201,9 +1209,32 @@ def test_a_deploying_robot_stores_its_certified_switches_and_resumes_them(tmp_pa
         ):
             with pytest.raises(ValueError, match=why):
                 _deploying_node().restore(events, rows)
+        switches, log = store.deployments("r1"), store.deploy_decisions("r1")
+        switched = [i for i, d in enumerate(log) if d["deployed"]]
+        unswitched = [
+            {**d, "deployed": False} if i == switched[0] else d for i, d in enumerate(log)
+        ]
+        for rows, why in (
+            (
+                unswitched,
+                f"record {dep.n_switches_ - 1} switches, the stored deployments {dep.n_switches_}",
+            ),
+            ([log[1], log[0], *log[2:]], "must have increasing queries, got \\[2, 1,"),
+            ([{k: v for k, v in d.items() if k != "ess"} for d in log], r"lacks \['ess'\]"),
+            (
+                [{**d, "considered": False} if i == switched[0] else d for i, d in enumerate(log)],
+                f"decisions \\[{log[switched[0]]['query']}\\] deployed without being considered",
+            ),
+        ):
+            with pytest.raises(ValueError, match=f"robot 'r1': .*{why}"):
+                _deploying_node().restore(events, switches, rows)
     assert again.deployment is not None
     np.testing.assert_array_equal(again.deployment.deployed_, dep.deployed_)
     assert again.deployment.n_switches_ == dep.n_switches_
+    assert again.deployment.n_decisions_ == dep.n_decisions_ >= 4
+    assert [r.query for r in again.deployment.records_] == [r.query for r in dep.records_]
+    restored = decode(again.status_payload(0.0), Status)
+    assert restored.extra["deploy_decisions"] == dep.n_decisions_
     assert again.deployed_truth() == node.deployed_truth()
 
 
@@ -1228,7 +1259,7 @@ def test_a_deployment_is_refused_where_it_cannot_certify_anything(tmp_path):
             max_queries=1,
             deployment=SafeDeployment(),
         )
-    with pytest.raises(ValueError, match="holds deployments but no answer"):
+    with pytest.raises(ValueError, match="holds deployments or deploy decisions but no answer"):
         _deploying_node().restore([], [(1, 2, np.zeros(3))])
     for kw, why in (
         ({"safe_deploy": {"bogus": 1}}, r"unknown deployment parameter\(s\) \['bogus'\]"),

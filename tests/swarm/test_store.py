@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import sqlite3
 
@@ -304,3 +305,68 @@ def test_a_corrupt_deployment_row_is_named_not_a_numpy_error(tmp_path):
             store.deployments("r1")
         with pytest.raises(ValueError, match="bytes of 7 bytes"):
             store.deployments("r2")
+
+
+def _decision(query, considered=True, deployed=False, step=0.25, lower=-math.inf, **kw):
+    from swarm.safety.deploy import DeployRecord
+
+    return DeployRecord(
+        query, considered, deployed, step, lower, 0.5, 12.0, kw.get("reason", "r"), "target"
+    )
+
+
+def test_deploy_decisions_round_trip_with_their_switch_in_one_transaction(tmp_path):
+    theta = np.array([0.5, -1.0])
+    with ArchiveStore(tmp_path / "a.sqlite") as store:
+        assert store.deploy_decisions("r1") == []
+        store.add_deploy_log(
+            [("r1", 1, 2, theta)],
+            [
+                ("r1", _decision(1, considered=False, step=math.nan, lower=math.nan)),
+                ("r1", _decision(2, deployed=True, lower=0.75)),
+                ("r2", _decision(1)),
+            ],
+        )
+        store.add_deploy_log([], [("r1", _decision(2, reason="again"))])  # (r1, 2) kept
+        # a bad decision refuses the whole call: its switch is not stored either
+        for bad, why in (
+            (_decision(0), "positive integer query"),
+            (_decision(True), "positive integer query"),
+            (_decision(4, considered=1), "boolean considered"),
+            (_decision(4, reason=None), "string reason"),
+        ):
+            with pytest.raises(ValueError, match=why):
+                store.add_deploy_log([("r1", 2, 4, theta)], [("r1", bad)])
+        assert len(store.deployments("r1")) == 1
+    with ArchiveStore(tmp_path / "a.sqlite") as store:  # durable across a reopen
+        got = store.deploy_decisions("r1")
+        assert [d["query"] for d in got] == [1, 2]
+        assert got[0]["considered"] is False and math.isnan(got[0]["step"])
+        assert math.isnan(got[0]["lower_bound"])
+        assert got[1] == {
+            "query": 2,
+            "considered": True,
+            "deployed": True,
+            "step": 0.25,
+            "lower_bound": 0.75,
+            "baseline": 0.5,
+            "ess": 12.0,
+            "reason": "r",
+            "direction": "target",
+        }
+        assert store.deploy_decisions("r2")[0]["lower_bound"] == -math.inf
+        assert [q for _, q, _ in store.deployments("r1")] == [2]
+
+
+def test_a_corrupt_deploy_decision_row_is_named(tmp_path):
+    path = tmp_path / "a.sqlite"
+    ArchiveStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute("INSERT INTO deploy_decisions VALUES ('r1', 1, 1, 0, 'x', 0, 0, 0, 'r', 't', 0)")
+    db.commit()
+    db.close()
+    with ArchiveStore(path) as store:
+        with pytest.raises(
+            ValueError, match=r"deploy decision 1 of robot 'r1' is not .*'step': 'x'"
+        ):
+            store.deploy_decisions("r1")

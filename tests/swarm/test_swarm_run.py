@@ -432,10 +432,23 @@ def test_cli_run_with_safe_deployments_over_zenoh_records_and_resumes_them(tmp_p
         switches = {r: len(store.deployments(r)) for r in ("r0", "r1")}
     for r in ("r0", "r1"):
         assert f"{r} " in out and f"({switches[r]} switches)" in out
+
+    def decisions() -> list[dict[str, str]]:
+        with open(d / "deploy_decisions.csv") as f:
+            return list(csv.DictReader(f))
+
+    # the gate's outcome after each answer, a row each, its switches those of the archive
+    log = decisions()
+    assert sorted((r["robot"], int(r["query"])) for r in log) == [
+        (r, q) for r in ("r0", "r1") for q in (1, 2, 3)
+    ]
+    for r in ("r0", "r1"):
+        assert sum(x["deployed"] == "True" for x in log if x["robot"] == r) == switches[r]
     capsys.readouterr()
     same = ["--safe-deploy", "--deploy-params", "episodes=20,steps=5,bound=t"]
     assert main(["run", "--resume", str(d), *same]) == 0
     assert "ignored" not in capsys.readouterr().err  # the flags the run was made with
+    assert decisions() == log  # restored from the archive, not lost or counted twice
     assert main(["run", "--resume", str(d), "--deploy-params", "episodes=50"]) == 0
     err = capsys.readouterr().err
     assert "ignored: --deploy-params {'episodes': 50} (the run has" in err
