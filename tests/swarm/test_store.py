@@ -292,12 +292,13 @@ def test_deployments_round_trip_exactly_and_a_stored_switch_is_not_stored_twice(
         assert [q for _, q, _ in store.deployments("r2")] == [2]
 
 
-def test_a_corrupt_deployment_row_is_named_not_a_numpy_error(tmp_path):
+def test_corrupt_deployment_and_decision_rows_are_named_not_numpy_errors(tmp_path):
     path = tmp_path / "a.sqlite"
     ArchiveStore(path).close()
     db = sqlite3.connect(path)
     db.execute("INSERT INTO deployments VALUES ('r1', 1, 2, 'not bytes', 0.0)")
     db.execute("INSERT INTO deployments VALUES ('r2', 1, 2, x'00112233445566', 0.0)")
+    db.execute("INSERT INTO deploy_decisions VALUES ('r1', 1, 1, 0, 'x', 0, 0, 0, 'r', 't', 0)")
     db.commit()
     db.close()
     with ArchiveStore(path) as store:
@@ -305,6 +306,10 @@ def test_a_corrupt_deployment_row_is_named_not_a_numpy_error(tmp_path):
             store.deployments("r1")
         with pytest.raises(ValueError, match="bytes of 7 bytes"):
             store.deployments("r2")
+        with pytest.raises(
+            ValueError, match=r"deploy decision 1 of robot 'r1' is not .*'step': 'x'"
+        ):
+            store.deploy_decisions("r1")
 
 
 def _decision(query, considered=True, deployed=False, step=0.25, lower=-math.inf, **kw):
@@ -356,17 +361,3 @@ def test_deploy_decisions_round_trip_with_their_switch_in_one_transaction(tmp_pa
         }
         assert store.deploy_decisions("r2")[0]["lower_bound"] == -math.inf
         assert [q for _, q, _ in store.deployments("r1")] == [2]
-
-
-def test_a_corrupt_deploy_decision_row_is_named(tmp_path):
-    path = tmp_path / "a.sqlite"
-    ArchiveStore(path).close()
-    db = sqlite3.connect(path)
-    db.execute("INSERT INTO deploy_decisions VALUES ('r1', 1, 1, 0, 'x', 0, 0, 0, 'r', 't', 0)")
-    db.commit()
-    db.close()
-    with ArchiveStore(path) as store:
-        with pytest.raises(
-            ValueError, match=r"deploy decision 1 of robot 'r1' is not .*'step': 'x'"
-        ):
-            store.deploy_decisions("r1")
