@@ -29,10 +29,12 @@ import numpy as np  # noqa: E402
 
 from swarm.cli_args import (  # noqa: E402
     SET_HELP,
+    MergeKeyValues,
     add_descriptor_args,
     add_rerun,
     check_descriptor_args,
-    key_values,
+    check_out_dir,
+    counted,
     positive_int,
     with_defaults,
 )
@@ -58,15 +60,28 @@ def build_parser() -> argparse.ArgumentParser:
         f"${PLUGINS_ENV}, comma-separated; docs/extending.md)",
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    sub.add_parser("scenarios", help="list the scenarios, one line each")
-    d = sub.add_parser("demo", help="run random controllers in a scenario and print a summary")
+    sub.add_parser(
+        "scenarios",
+        help="list the scenarios, one line each",
+        description="List the scenarios, one line each.",
+    )
+    d = sub.add_parser(
+        "demo",
+        help="run random controllers in a scenario and print a summary",
+        description="Run random controllers in a scenario and print a summary.",
+    )
     d.add_argument("scenario", help="scenario name (see `swarm scenarios`)")
-    d.add_argument("--robots", type=positive_int, default=None, help="number of robots")
+    d.add_argument(
+        "--robots",
+        type=positive_int,
+        default=None,
+        help="number of robots (default: the scenario's)",
+    )
     d.add_argument(
         "--steps", type=positive_int, default=None, help="control steps (default: horizon)"
     )
     d.add_argument("--seed", type=seed_type, default=0, help="seed of start poses and controllers")
-    d.add_argument("--set", type=key_values, default={}, help=SET_HELP)
+    d.add_argument("--set", action=MergeKeyValues, default={}, help=SET_HELP)
     d.add_argument("--hidden", type=int, default=8, help="hidden units of the random controllers")
     d.add_argument(
         "--out",
@@ -76,11 +91,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     add_rerun(d, "default: save recording.rrd in the --out run directory", every=True)
-    v = sub.add_parser("view", help="open a run directory's Rerun recording in the viewer")
-    v.add_argument("run_dir", type=Path)
+    v = sub.add_parser(
+        "view",
+        help="open a run directory's Rerun recording in the viewer",
+        description="Open a run directory's Rerun recording in the viewer.",
+    )
+    v.add_argument("run_dir", type=Path, help="a run directory (its recordings) or one .rrd file")
     v.set_defaults(handler=_cmd_view)
-    pl = sub.add_parser("plot", help="plots for papers from the metrics.csv of run directories")
-    pl.add_argument("run_dirs", type=Path, nargs="+")
+    pl = sub.add_parser(
+        "plot",
+        help="plots for papers from the metrics.csv of run directories",
+        description="Plots for papers from the metrics.csv of run directories.",
+    )
+    pl.add_argument(
+        "run_dirs", type=Path, nargs="+", help="run directories, each holding a metrics.csv"
+    )
     pl.add_argument("--out", type=Path, default=Path("plots"), help="directory for the PNGs")
     pl.set_defaults(handler=_cmd_plot)
     sub.choices["scenarios"].set_defaults(handler=_cmd_scenarios)
@@ -126,9 +151,12 @@ def _add_learn(sub) -> None:
     p.add_argument("--stop-at-goal", action="store_true", help="stop once the goal is met")
     add_descriptor_args(p)
     p.add_argument(
-        "--learner-params", type=key_values, default={}, help="k=v,... hyperparameters, e.g. C=100"
+        "--learner-params",
+        action=MergeKeyValues,
+        default={},
+        help="k=v,... hyperparameters, e.g. C=100 (repeatable; a wrong name lists the right ones)",
     )
-    p.add_argument("--set", type=key_values, default={}, help=SET_HELP)
+    p.add_argument("--set", action=MergeKeyValues, default={}, help=SET_HELP)
     p.add_argument(
         "--safe-deploy",
         action="store_true",
@@ -138,16 +166,20 @@ def _add_learn(sub) -> None:
     )
     p.add_argument(
         "--deploy-params",
-        type=key_values,
+        action=MergeKeyValues,
         default=None,
         help="k=v,... of the safe deployment: noise (action|parameter), sigma (0.5), episodes "
         "(200), steps (the horizon), delta (0.05), bound (thomas|t), baseline "
         "(paired|upper|estimate), every (1), select_fraction (0.5), fractions=[1,0.5,...], "
-        "center (min|selection: with bound=t, baseline=paired)",
+        "center (min|selection: with bound=t, baseline=paired), gradient=[0.25,0.5,1] (with "
+        "noise=parameter: steps of sigma along the utility's gradient); repeatable",
     )
     p.add_argument("--json", action="store_true", help="last line of output: one JSON object")
     p.add_argument(
-        "--out", type=Path, default=None, help="write metrics.csv and learning_curve.png here"
+        "--out",
+        type=Path,
+        default=None,
+        help="write metrics.csv, learning_curve.png and recording.rrd into this directory",
     )
     add_rerun(p, "default: save recording.rrd in the --out directory")
     p.set_defaults(handler=_cmd_learn)
@@ -168,9 +200,8 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         check_deployable(learner, deployment, descriptor=args.descriptor)
     show = not args.json and sys.stderr.isatty()
     scenario = __import__("scenarios").get(args.scenario, **args.set)
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        # refused now, not when the outputs are written after the whole run
-        raise ValueError(f"--out must be a directory, got the file {str(args.out)!r}")
+    if args.out is not None:  # refused now, not when the outputs are written after the run
+        check_out_dir(args.out)
     if args.out is not None and (args.out / "metrics.csv").exists():
         raise ValueError(
             f"{str(args.out)!r} already holds a run's metrics.csv: choose another --out (one "
@@ -219,9 +250,10 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         err = res.teacher_error_rate
         print(
             f"{res.learner} on {res.scenario}, teacher {res.teacher}, seed {res.seed}: "
-            f"{len(res.true_utility)} queries, final utility {res.true_utility[-1]:.3f}, "
+            f"{counted(len(res.true_utility), 'query')}, final utility "
+            f"{res.true_utility[-1]:.3f}, "
             + (
-                f"goal after {res.queries_to_goal} queries, "
+                f"goal after {counted(res.queries_to_goal, 'query')}, "
                 if res.queries_to_goal
                 else "goal not reached, "
             )
@@ -230,8 +262,8 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         )
         if res.deploy_params is not None:
             print(
-                f"deployed controller: {res.deploy_switches} certified switches in "
-                f"{sum(r['considered'] for r in res.deploy_records)} decisions, final utility "
+                f"deployed controller: {counted(res.deploy_switches, 'certified switch', 'certified switches')} in "
+                f"{counted(sum(r['considered'] for r in res.deploy_records), 'decision')}, final utility "
                 f"{res.deployed_true_utility[-1]:.3f} (the best's {res.true_utility[-1]:.3f})"
             )
     return 0
@@ -292,7 +324,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 def _cmd_plot(args: argparse.Namespace) -> int:
     from swarm.plots import plot_runs
 
-    for path in plot_runs(list(args.run_dirs), args.out):
+    for path in plot_runs(list(args.run_dirs), check_out_dir(args.out)):
         print(f"wrote {path}")
     return 0
 

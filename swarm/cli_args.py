@@ -7,6 +7,7 @@ import json
 import math
 from collections.abc import Callable
 from dataclasses import field, fields
+from pathlib import Path
 from typing import Any
 
 __all__ = [
@@ -16,7 +17,10 @@ __all__ = [
     "add_rerun",
     "arg_field",
     "blur_cells",
+    "check_out_dir",
+    "counted",
     "id_list",
+    "MergeKeyValues",
     "key_values",
     "nonnegative_float",
     "nonnegative_int",
@@ -123,7 +127,8 @@ def show_defaults(parser: argparse.ArgumentParser, defaults: dict[str, Any]) -> 
 
 SET_HELP = (
     "scenario overrides k=v,... (values read as JSON: numbers, true/false, [x, y]; other text "
-    "is a string), e.g. horizon=600,camera=true; a wrong name or type is refused"
+    "is a string), e.g. horizon=600,camera=true; repeatable, each key once; a wrong name or "
+    "type is refused"
 )
 """The help of every command's ``--set``."""
 
@@ -159,6 +164,45 @@ def _top_level_items(text: str) -> list[str]:
     return [t.strip() for t in items if t.strip()]
 
 
+def check_out_dir(path: Path | str, flag: str = "--out") -> Path:
+    """``path`` as an output directory: an existing directory, or one that can be created (it
+    is made and removed again, with any missing parents, so nothing is left behind).
+
+    Raises:
+        ValueError: ``path`` is a file, or cannot be created; the message names ``flag``.
+    """
+    out = Path(path)
+    if out.exists():
+        if not out.is_dir():
+            raise ValueError(f"{flag} must be a directory, got the file {str(out)!r}")
+        return out
+    missing = [out]
+    while not missing[-1].parent.exists() and missing[-1].parent != missing[-1]:
+        missing.append(missing[-1].parent)
+    try:
+        out.mkdir(parents=True)
+    except OSError as err:
+        raise ValueError(
+            f"{flag} must be a directory that can be created, got {str(out)!r} "
+            f"({err.strerror or err})"
+        ) from None
+    for d in missing:  # deepest first: each is empty once its child is gone
+        d.rmdir()
+    return out
+
+
+def counted(n: int, word: str, plural: str | None = None) -> str:
+    """``"1 query"``, ``"2 queries"``: ``n`` and ``word``, in the plural unless ``n`` is 1
+    (``plural`` default: ``word + "s"``, or ``"ies"`` for a word ending in a consonant + y)."""
+    if n == 1:
+        return f"{n} {word}"
+    if plural is None:
+        plural = (
+            word[:-1] + "ies" if word.endswith("y") and word[-2:-1] not in "aeiou" else word + "s"
+        )
+    return f"{n} {plural}"
+
+
 def key_values(text: str) -> dict[str, Any]:
     """``key=value,key=value`` with values read as JSON when they parse (numbers, booleans,
     lists such as ``target=[0.5,0.6]``); other values are strings."""
@@ -166,12 +210,42 @@ def key_values(text: str) -> dict[str, Any]:
     for item in _top_level_items(text):
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise argparse.ArgumentTypeError(f"expected key=value items, got {item!r}")
+            hint = " (a list in brackets: k=[1,0.5])" if "=" not in item and out else ""
+            raise argparse.ArgumentTypeError(f"expected key=value items{hint}, got {item!r}")
+        if key in out:
+            raise argparse.ArgumentTypeError(f"{key} given twice, in {text!r}")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
             out[key] = value
     return out
+
+
+class MergeKeyValues(argparse.Action):
+    """A repeatable ``k=v,...`` flag (`key_values`): ``--set a=1 --set b=2`` is ``--set
+    a=1,b=2``; a key given twice is refused, naming both values. Its default (None or an
+    empty dict) is never modified."""
+
+    def __init__(self, option_strings: Any, dest: str, **kwargs: Any) -> None:
+        kwargs.setdefault("type", key_values)
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        current = getattr(namespace, self.dest, None)
+        merged = dict(current) if isinstance(current, dict) else {}
+        for key, value in values.items():
+            if key in merged:
+                raise argparse.ArgumentError(
+                    self, f"{key} given twice ({merged[key]!r}, then {value!r})"
+                )
+            merged[key] = value
+        setattr(namespace, self.dest, merged)
 
 
 def _checked(

@@ -36,16 +36,18 @@ from typing import TYPE_CHECKING, Any
 
 from swarm.cli_args import (
     SET_HELP,
+    MergeKeyValues,
     add_descriptor_args,
     add_rerun,
     check_descriptor_args,
+    check_out_dir,
+    counted,
     nonnegative_int,
     positive_float,
     positive_int,
     show_defaults,
 )
 from swarm.cli_args import id_list as _ids
-from swarm.cli_args import key_values as _params
 from swarm.cli_args import seconds as seconds_type
 from swarm.cli_args import seed as seed_type
 
@@ -112,11 +114,19 @@ def _add_credentials(p: argparse.ArgumentParser) -> None:
 
 def _add_learning(p: argparse.ArgumentParser) -> None:
     p.add_argument("--learner", default="april", help="learner name")
-    p.add_argument("--learner-params", type=_params, default={}, help="k=v,... hyperparameters")
-    p.add_argument("--set", type=_params, default={}, help=SET_HELP)
+    p.add_argument(
+        "--learner-params",
+        action=MergeKeyValues,
+        default={},
+        help="k=v,... hyperparameters (repeatable)",
+    )
+    p.add_argument("--set", action=MergeKeyValues, default={}, help=SET_HELP)
     p.add_argument("--queries", type=positive_int, default=20, help="answers per robot")
     p.add_argument(
-        "--seed", type=seed_type, default=0, help="seed of starts, learners and teachers"
+        "--seed",
+        type=seed_type,
+        default=0,
+        help="seed of starts, learners and (swarm run) simulated teachers",
     )
     p.add_argument("--deadline", type=positive_float, default=30.0, help="answer deadline [s]")
     p.add_argument("--no-gossip", action="store_true", help="robots do not share constraints")
@@ -131,15 +141,19 @@ def _add_learning(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--deploy-params",
-        type=_params,
+        action=MergeKeyValues,
         default=None,
-        help="k=v,... of the safe deployment (see `swarm learn --help`)",
+        help="k=v,... of the safe deployment (see `swarm learn --help`; repeatable)",
     )
 
 
 def register(subparsers: Any) -> None:
     """Add ``run``, ``router``, ``robots`` and ``teach`` to the ``swarm`` subcommands."""
-    r = subparsers.add_parser("run", help="the swarm over Zenoh: robots and teachers")
+    r = subparsers.add_parser(
+        "run",
+        help="the swarm over Zenoh: robots and teachers",
+        description="The swarm over Zenoh: robots and teachers.",
+    )
     r.add_argument("scenario", nargs="?", default="arena", help="scenario name")
     r.add_argument("--robots", type=positive_int, default=4, help="number of robots")
     r.add_argument(
@@ -152,13 +166,17 @@ def register(subparsers: Any) -> None:
     r.add_argument("--connect", default=None, help="join the hub at this endpoint")
     r.add_argument("--out", type=Path, default=None, help="run directory (default runs/<id>)")
     r.add_argument("--resume", type=Path, default=None, help="continue the run in DIR")
-    r.add_argument("--timeout", type=positive_float, default=None, help="stop after [s]")
+    r.add_argument(
+        "--timeout", type=positive_float, default=None, help="stop after [s] (default: when done)"
+    )
     add_rerun(r, "default: save recording.rrd in the run directory")
     _add_credentials(r)
     show_defaults(r, _RUN_DEFAULTS)
     r.set_defaults(handler=_cmd_run, **dict.fromkeys(_RUN_DEFAULTS))
 
-    h = subparsers.add_parser("router", help="a hub: a Zenoh router")
+    h = subparsers.add_parser(
+        "router", help="a hub: a Zenoh router", description="A hub: a Zenoh router."
+    )
     h.add_argument("--listen", required=True, action="append", help="endpoint(s) to listen on")
     h.add_argument("--users", type=Path, default=None, help="file of user:password lines")
     h.add_argument("--teacher-ids", type=_ids, default=[], help="teacher user names (ACL)")
@@ -173,7 +191,11 @@ def register(subparsers: Any) -> None:
     )
     h.set_defaults(handler=_cmd_router)
 
-    b = subparsers.add_parser("robots", help="a process hosting a shard of robots")
+    b = subparsers.add_parser(
+        "robots",
+        help="a process hosting a shard of robots",
+        description="A process hosting a shard of robots.",
+    )
     b.add_argument("--connect", default=None, help="the hub's endpoint")
     b.add_argument("--scenario", default="arena", help="scenario name")
     b.add_argument("--robots", type=positive_int, default=None, help="number of robots")
@@ -184,26 +206,46 @@ def register(subparsers: Any) -> None:
         "--ids", type=_ids, default=None, help="explicit robot ids, instead of --robots and --first"
     )
     _add_learning(b)
-    b.add_argument("--out", type=Path, default=None, help="run directory")
+    b.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="the shard's run directory (required unless --resume)",
+    )
     b.add_argument("--resume", type=Path, default=None, help="continue the shard in DIR")
-    b.add_argument("--timeout", type=positive_float, default=None, help="stop after [s]")
+    b.add_argument(
+        "--timeout", type=positive_float, default=None, help="stop after [s] (default: when done)"
+    )
     _add_credentials(b)
     show_defaults(b, {**_ROBOTS_DEFAULTS, **_SHARD_DEFAULTS})
     b.set_defaults(handler=_cmd_robots, **dict.fromkeys(_SHARD_DEFAULTS))
 
-    t = subparsers.add_parser("teach", help="a teacher: a person at the terminal, or simulated")
+    t = subparsers.add_parser(
+        "teach",
+        help="a teacher: a person at the terminal, or simulated",
+        description="A teacher: a person at the terminal, or simulated.",
+    )
     t.add_argument("--connect", default=None, help="the hub's endpoint")
     t.add_argument("--id", required=True, help="the teacher's id")
     t.add_argument("--simulated", default=None, help="a simulated teacher of this spec")
     t.add_argument("--scenario", default=None, help="scenario (required with --simulated)")
-    t.add_argument("--set", type=_params, default={}, help=SET_HELP)
+    t.add_argument("--set", action=MergeKeyValues, default={}, help=SET_HELP)
     t.add_argument("--seed", type=seed_type, default=0, help="the simulated teacher's seed")
-    t.add_argument("--max-answers", type=positive_int, default=None, help="stop after N")
+    t.add_argument(
+        "--max-answers",
+        type=positive_int,
+        default=None,
+        help="stop after N answers (default: no limit)",
+    )
     add_rerun(t, "default for a human teacher: spawn a viewer showing each query's pair")
     _add_credentials(t)
     t.set_defaults(handler=_cmd_teach)
 
-    q = subparsers.add_parser("status", help="the robots' status, read over the network")
+    q = subparsers.add_parser(
+        "status",
+        help="the robots' status, read over the network",
+        description="The robots' status, read over the network.",
+    )
     q.add_argument("--connect", default=None, help="the hub's endpoint")
     q.add_argument("--robot", default=None, help="one robot's id (default: every robot)")
     q.add_argument(
@@ -402,14 +444,17 @@ def _fresh_run_dir(scenario: str, root: Path = Path("runs"), stamp: str | None =
 
 def _refuse_existing_run(out: Path) -> None:
     """A new run must not write into another run's directory (its archive would be replayed)."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out must be a directory, got the file {str(out)!r}")
+    out = check_out_dir(out)
     held = [f for f in _RUN_FILES if (out / f).exists()]
-    if held:
+    if held and (out / "run.json").exists():
         raise ValueError(
             f"{str(out)!r} already holds a run ({', '.join(held)}): continue it with "
             f"--resume {out}, or choose another --out"
+        )
+    if held:  # e.g. a `swarm learn --out` directory: nothing to resume
+        raise ValueError(
+            f"{str(out)!r} already holds results ({', '.join(held)}) but no run.json, so it "
+            "cannot be resumed: choose another --out"
         )
 
 
@@ -718,7 +763,7 @@ def _cmd_teach(args: argparse.Namespace) -> int:
                         _say("no query is waiting for an answer: type q (and Enter) to leave")
         if node.answered and not stop.is_set():  # leaving on its own: let the last answer land
             stop.wait(LEAVE_LINGER_S)
-        _say(f"teacher {args.id}: {node.answered} answers, {node.n_rejected} rejected")
+        _say(f"teacher {args.id}: {counted(node.answered, 'answer')}, {node.n_rejected} rejected")
         return 0
     finally:
         presence.stop()

@@ -1290,6 +1290,10 @@ def open_from_cli(
         path = Path(rest[0]) if rest else default_path
         if path is None:
             raise ValueError("--rerun save needs a PATH when there is no run directory")
+        if rest and path.is_file():  # as --out: a recording is not overwritten
+            raise ValueError(
+                f"--rerun save: {str(path)!r} exists already; remove it or give another PATH"
+            )
         return Viz.open("save", path=path, **kwargs)
     if mode == "serve" and rest:
         host, sep, port = rest[0].rpartition(":")

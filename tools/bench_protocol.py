@@ -54,10 +54,10 @@ from protocol.config import session_config
 from protocol.demonstration import Demonstration
 from protocol.messages import DemonstrationMsg
 from swarm.cli_args import (
+    MergeKeyValues,
     blur_cells,
     check_descriptor_args,
     id_list,
-    key_values,
     nonnegative_int,
     positive_float,
     positive_int,
@@ -599,13 +599,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--gossip-learner", default="april", help="the robots' learner")
     g.add_argument(
         "--gossip-learner-params",
-        type=key_values,
+        action=MergeKeyValues,
         default={},
         help="k=v,... added to popsize=6,generations=2, e.g. sigma0=0.3,teacher_selection=greedy",
     )
     g.add_argument(
         "--gossip-set",
-        type=key_values,
+        action=MergeKeyValues,
         default=None,
         help="scenario overrides k=v,... (default: the arena's horizon=150,goal_zones=2)",
     )

@@ -8,6 +8,7 @@ baselines are compared on equal terms.
 
 from __future__ import annotations
 
+import inspect
 import math
 import re
 import time
@@ -81,14 +82,35 @@ def register_learner(
     return factory
 
 
+def _keywords(factory: Callable[..., object]) -> set[str] | None:
+    """The keyword arguments ``factory`` takes (None: any, or its signature is unknown)."""
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return None
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in sig.parameters.values()):
+        return None
+    return {n for n, p in sig.parameters.items() if p.kind in kinds}
+
+
 def make_learner(name: str, **params: object) -> PreferenceLearner:
     """A learner by name, its hyperparameters checked; an unknown name is a ValueError listing
     the valid ones, a bad hyperparameter a ValueError naming it. The learner's ``name`` (what
     results record) is the registered one, also for a factory registered under another name."""
     if name not in LEARNERS:
         raise ValueError(f"unknown learner {name!r}; expected one of {sorted(LEARNERS)}")
+    factory = LEARNERS[name]
+    accepted = _keywords(factory)
+    unknown = sorted(set(params) - accepted) if accepted is not None else []
+    if unknown:
+        takes = ", ".join(sorted(accepted)) if accepted else "none"
+        raise ValueError(
+            f"bad hyperparameters for learner {name!r}: unknown {', '.join(unknown)}; "
+            f"it takes {takes}"
+        )
     try:
-        learner = LEARNERS[name](**params)
+        learner = factory(**params)
     except TypeError as exc:
         raise ValueError(f"bad hyperparameters for learner {name!r}: {exc}") from None
     if learner.name != name:  # e.g. a registered variant of a class: results say which

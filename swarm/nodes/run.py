@@ -424,7 +424,8 @@ def _progress_line(host: RobotHost, pool: TeacherPool | None) -> str:
             if (best is not None and node.truth is not None)
             else math.nan
         )
-        utils.append(f"{node.robot_id} {node.n_answers}q u={u:.2f}")
+        shown = "-" if math.isnan(u) else f"{u:.2f}"  # no best yet (as `swarm status`)
+        utils.append(f"{node.robot_id} {node.n_answers}q u={shown}")
     per_teacher: dict[str, int] = {}
     for node in host.robots:
         for t, n in node.answers.items():

@@ -216,3 +216,12 @@ def test_bad_input_is_skipped_and_counted() -> None:
                     "non_finite": 1, "stale": 1, "duplicate": 2},
     }  # fmt: skip
     assert err.count("minimal_teacher: skipped swarm/s0/query/far/r1") == 9
+
+
+@pytest.mark.timeout(60)
+def test_a_malformed_endpoint_is_one_line_not_a_traceback() -> None:
+    cmd = [sys.executable, str(EXAMPLE), "--connect", "127.0.0.1:1", "--id", "far"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=50)
+    assert done.returncode == 2
+    assert done.stderr.startswith("minimal_teacher: bad --connect '127.0.0.1:1'")
+    assert "Traceback" not in done.stderr

@@ -124,6 +124,14 @@ def test_run_refuses_to_write_into_another_run(tmp_path, capsys):
     f.write_text("x")
     assert main(["run", "--out", str(f)]) == 2
     assert "--out must be a directory" in capsys.readouterr().err
+    learned = tmp_path / "learned"  # a `swarm learn --out` directory: no resume to suggest
+    learned.mkdir()
+    (learned / "metrics.csv").write_text("x")
+    for command in (["run", "maze"], ["robots", "--connect", "tcp/127.0.0.1:1"]):
+        assert main([*command, "--out", str(learned)]) == 2
+        err = capsys.readouterr().err
+        assert "holds results (metrics.csv) but no run.json, so it cannot be resumed" in err
+        assert "--resume" not in err
 
 
 @pytest.mark.parametrize(
@@ -560,3 +568,68 @@ def test_learn_refuses_an_out_that_is_a_file_before_it_learns(tmp_path, capsys):
     assert main(argv) == 2  # bad input, refused up front (it was exit 1 after the whole run)
     assert f"--out must be a directory, got the file {str(f)!r}" in capsys.readouterr().err
     assert f.read_text() == "not a run directory"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["learn", "maze"],
+        ["run", "maze"],
+        ["robots", "--connect", "tcp/127.0.0.1:1", "--out", "x"],
+        ["teach", "--id", "t1", "--simulated", "expert", "--scenario", "maze"],
+    ],
+)
+def test_repeated_key_value_flags_merge_and_a_key_given_twice_is_refused(argv, capsys):
+    from swarm.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args([*argv, "--set", "horizon=50", "--set", "camera=true,n_ir=4"])
+    assert args.set == {"horizon": 50, "camera": True, "n_ir": 4}
+    if argv[0] != "teach":
+        args = parser.parse_args(
+            [*argv, "--learner-params", "C=100", "--learner-params", "sigma0=0.3"]
+        )
+        assert args.learner_params == {"C": 100, "sigma0": 0.3}
+        args = parser.parse_args(
+            [*argv, "--deploy-params", "sigma=1", "--deploy-params", "every=2"]
+        )
+        assert args.deploy_params == {"sigma": 1, "every": 2}
+    for flags, message in (
+        (
+            ["--set", "horizon=50", "--set", "horizon=60"],
+            "--set: horizon given twice (50, then 60)",
+        ),
+        (["--set", "horizon=50,horizon=60"], "horizon given twice, in 'horizon=50,horizon=60'"),
+    ):
+        with pytest.raises(SystemExit) as exc:
+            parser.parse_args([*argv, *flags])
+        assert exc.value.code == 2 and message in capsys.readouterr().err
+    # the parsers' defaults are not shared between parses
+    assert parser.parse_args(argv).set in ({}, None)
+
+
+def test_a_bare_item_after_a_key_value_hints_at_brackets(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["learn", "maze", "--safe-deploy", "--deploy-params", "fractions=1,0.5"])
+    assert exc.value.code == 2
+    assert "(a list in brackets: k=[1,0.5]), got '0.5'" in capsys.readouterr().err
+
+
+def test_an_out_directory_that_cannot_be_made_is_named_before_any_work(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for argv, message in (
+        (["learn", "maze", "--out", str(afile / "sub")], "that can be created, got"),
+        (["learn", "maze", "--out", "/proc/nope"], "that can be created, got '/proc/nope'"),
+        (["plot", str(tmp_path), "--out", str(afile)], "must be a directory, got the file"),
+        (["run", "maze", "--out", str(afile / "sub")], "that can be created, got"),
+        (["robots", "--connect", "tcp/127.0.0.1:1", "--out", "/proc/nope"], "got '/proc/nope'"),
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert "--out must be a directory" in err and message in err, err
+    # a directory that can be made is checked without leaving it behind
+    from swarm.cli_args import check_out_dir
+
+    assert check_out_dir(tmp_path / "a" / "b" / "c") == tmp_path / "a" / "b" / "c"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

@@ -210,8 +210,17 @@ def test_registry_and_bad_names():
         ValueError, match=re.escape("unknown learner 'aprl'; expected one of ['april'")
     ):
         make_learner("aprl")
-    with pytest.raises(ValueError, match="bad hyperparameters for learner 'april'"):
+    # an unknown hyperparameter is named with the ones the learner takes
+    with pytest.raises(
+        ValueError,
+        match=re.escape(
+            "bad hyperparameters for learner 'april': unknown popsise; it takes C, active, "
+            "generations, min_change, normalize, popsize, sigma0"
+        ),
+    ):
         make_learner("april", popsise=3)
+    with pytest.raises(ValueError, match="learner 'random': unknown C; it takes none"):
+        make_learner("random", C=100)
     with pytest.raises(ValueError, match="unknown teacher spec 'guru'"):
         make_teacher("guru", scenarios.get("maze"), seed=0)
     with pytest.raises(ValueError, match=re.escape("queries must be an integer >= 1, got 0")):

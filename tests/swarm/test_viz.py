@@ -357,6 +357,11 @@ def test_open_from_cli_defaults_to_saving_in_the_run_directory(tmp_path):
     other = open_from_cli(["save", str(tmp_path / "x" / "other.rrd")])
     other.close()
     assert (tmp_path / "x" / "other.rrd").is_file()
+    # a recording given by name is not overwritten (as --out protects runs)
+    kept = (tmp_path / "x" / "other.rrd").read_bytes()
+    with pytest.raises(ValueError, match=r"--rerun save: '.*other.rrd' exists already"):
+        open_from_cli(["save", str(tmp_path / "x" / "other.rrd")])
+    assert (tmp_path / "x" / "other.rrd").read_bytes() == kept
 
 
 def _listening(port):
