@@ -222,15 +222,21 @@ def ratio_rows(results: list[dict], seed: int = 0) -> list[dict]:
 
     For every scenario and teacher: expert-only's median queries to goal over APRIL's ("how many
     times fewer queries APRIL needs"); for every scenario and non-oracle teacher: APRIL's median
-    under that teacher over its median under the oracle ("how much the errors cost"); and for
-    every ``LEARNER@DESCRIPTOR`` arm, its median over ``LEARNER``'s on the run's descriptor. Only seeds
-    run by both sides are paired; a comparison with fewer than 2 common seeds is left out.
+    under that teacher over its median under the oracle ("how much the errors cost"); for
+    every ``LEARNER@DESCRIPTOR`` arm, its median over ``LEARNER``'s on the run's descriptor; and,
+    last, IBPS's median over APRIL's under the same teacher (talk 1's noise-aware learner
+    against APRIL; IBPS's runs censored at APRIL's budget + 1, so that both count on one
+    budget). Only seeds run by both sides are paired; a comparison with fewer than 2 common
+    seeds is left out.
     """
     rng = np.random.default_rng(seed)
     qtg: dict[tuple, dict[int, float]] = {}
+    budget: dict[tuple, dict[int, int]] = {}
     for r in results:
         v = r["queries_to_goal"] if r["queries_to_goal"] is not None else r["queries"] + 1
-        qtg.setdefault((r["scenario"], r["teacher"], r["learner"]), {})[r["seed"]] = float(v)
+        arm = (r["scenario"], r["teacher"], r["learner"])
+        qtg.setdefault(arm, {})[r["seed"]] = float(v)
+        budget.setdefault(arm, {})[r["seed"]] = int(r["queries"])
     pairs = []
     for sc, te in sorted({(k[0], k[1]) for k in qtg}):
         pairs.append((sc, te, ("expert-only", te), ("april", te), "expert-only / april"))
@@ -240,6 +246,9 @@ def ratio_rows(results: list[dict], seed: int = 0) -> list[dict]:
         for arm in sorted({k[2] for k in qtg if k[:2] == (sc, te) and "@" in k[2]}):
             base = arm.partition("@")[0]
             pairs.append((sc, te, (arm, te), (base, te), f"{arm} / {base}"))
+    # after the others, so that their intervals stay those of runs without IBPS (one generator)
+    for sc, te in sorted({(k[0], k[1]) for k in qtg}):
+        pairs.append((sc, te, ("ibps", te), ("april", te), "ibps / april"))
     rows = []
     for sc, te, (ln, tn), (ld, td), what in pairs:
         n = qtg.get((sc, tn, ln), {})
@@ -247,7 +256,10 @@ def ratio_rows(results: list[dict], seed: int = 0) -> list[dict]:
         common = sorted(set(n) & set(d))
         if len(common) < 2:
             continue
-        ratio, lo, hi = median_ratio_ci([n[s] for s in common], [d[s] for s in common], rng)
+        nums = [n[s] for s in common]
+        if what == "ibps / april":  # on APRIL's budget: IBPS censored where APRIL's run is
+            nums = [min(n[s], budget[(sc, td, ld)][s] + 1) for s in common]
+        ratio, lo, hi = median_ratio_ci(nums, [d[s] for s in common], rng)
         rows.append(
             {
                 "scenario": sc,

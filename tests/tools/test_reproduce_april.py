@@ -220,6 +220,19 @@ def test_ratio_rows_pair_common_seeds_and_censor_at_budget_plus_one():
     assert noisy["seeds"] == 2 and noisy["value"] == 7.5 / 3
     # no expert-only run under delta=0.1: that comparison is left out
     assert ("delta=0.1", "expert-only / april") not in rows
+    assert ("oracle", "ibps / april") not in rows  # no IBPS run
+    # IBPS against APRIL on APRIL's budget: IBPS's 60 (within its own 200) counts as 41
+    with_ibps = [
+        *results,
+        run("ibps", "oracle", 0, 1, 200),
+        run("ibps", "oracle", 1, 60, 200),
+        run("ibps", "oracle", 2, 8, 200),
+    ]
+    again = {(r["teacher"], r["ratio"]): r for r in ra.ratio_rows(with_ibps)}
+    ib = again[("oracle", "ibps / april")]  # medians of (1, 41, 8) and (2, 4, 41)
+    assert ib["seeds"] == 3 and ib["value"] == 8 / 4
+    # appended last: the other rows' bootstrap intervals are those of the runs without IBPS
+    assert [again[k] for k in rows] == list(rows.values())
 
 
 def test_unknown_names_and_bad_counts_are_refused_before_any_run(tmp_path):
