@@ -12,9 +12,13 @@ of cells where its action is not optimal. Every strategy of a seed starts from t
 (common random numbers). Tables: median (quartiles) over seeds per round, the mean number of
 labelled pairs, and per seed the mean over rounds 1 .. R compared between info_gain and each
 other strategy by a one-sided sign test (ties dropped). Writes ``results.json`` under ``--out``.
+``--label-noise EPS`` gives the learner a label model with flips (`ActiveCritiqueIRL`
+``label_noise``); ``--compare BASE OTHER`` compares two output directories seed by seed.
 
     nice -n 15 python tools/reproduce_critique.py
     nice -n 15 python tools/reproduce_critique.py --seeds 40 --rounds 15 --out runs/critique40
+    nice -n 15 python tools/reproduce_critique.py --flip 0.1 --label-noise 0.1 --out runs/crit_eps
+    python tools/reproduce_critique.py --compare runs/crit_flip runs/crit_eps
 """
 
 from __future__ import annotations
@@ -65,6 +69,9 @@ class Args:
     """How a trajectory's pairs are combined: predicted (the authors') or joint."""
     flip: float = 0.0
     """Probability that the critic flips a label."""
+    label_noise: float = 0.0
+    """The flip rate the learner assumes of the critic (`ActiveCritiqueIRL` ``label_noise``; 0:
+    the seed's label model, which has none)."""
     budgets: tuple[int, ...] = (5, 10, 15, 20)
     """Label budgets of the equal-labels table (strategies label different numbers per round)."""
     samples: int = 200
@@ -159,6 +166,7 @@ def make_learner(args: Args, strategy: str) -> ActiveCritiqueIRL:
         args.alpha,
         args.c,
         trajectory_gain=args.trajectory_gain,
+        label_noise=args.label_noise,
         n_samples=args.samples,
         step=args.step,
         burn=args.burn,
@@ -305,6 +313,58 @@ def _print(report: Report, args: Args) -> None:
         print()
 
 
+def compare(base: str | Path, other: str | Path) -> list[dict]:
+    """Per strategy run in both, seed by seed: is ``other``'s mean over rounds 1 .. R lower than
+    ``base``'s (true EVD, % not optimal)? Two runs of this tool on the same seeds and rounds,
+    e.g. with and without ``--label-noise``. Prints a table and returns its rows.
+
+    Raises:
+        ValueError: a directory without ``results.json``, or runs of different seeds or rounds.
+    """
+    runs = []
+    for d in (Path(base), Path(other)):
+        f = d / "results.json"
+        if not f.is_file():
+            raise ValueError(f"expected {f} (this tool's output), found none")
+        runs.append(json.loads(f.read_text()))
+    keys = ("seeds", "first_seed", "rounds")
+    a_args, b_args = ({k: r["args"][k] for k in keys} for r in runs)
+    if a_args != b_args:
+        raise ValueError(f"compare runs of the same seeds and rounds, got {a_args} and {b_args}")
+    n = a_args["rounds"] + 1
+    rows = []
+    for strategy in [s for s in runs[0]["evd"] if s in runs[1]["evd"]]:
+        for metric in ("evd", "wrong"):
+            a, b = (_pad(r[metric][strategy], n)[:, 1:].mean(axis=1) for r in runs)
+            lower, higher = int(np.sum(b < a - 1e-12)), int(np.sum(b > a + 1e-12))
+            rows.append(
+                {
+                    "strategy": strategy,
+                    "metric": metric,
+                    "other_lower": lower,
+                    "ties": len(a) - lower - higher,
+                    "other_higher": higher,
+                    # two-sided: either run may be the better one
+                    "p_value": min(
+                        1.0, 2 * min(sign_test_p(lower, higher), sign_test_p(higher, lower))
+                    ),
+                    "median_base": float(np.median(a)),
+                    "median_other": float(np.median(b)),
+                }
+            )
+    print(f"per seed, mean over rounds 1 .. R: {other} against {base}\n")
+    print(
+        "| strategy | metric | median base / other | other lower | tie | other higher | sign test p (two-sided) |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        print(
+            f"| {r['strategy']} | {r['metric']} | {r['median_base']:.4g} / {r['median_other']:.4g} | "
+            f"{r['other_lower']} | {r['ties']} | {r['other_higher']} | {r['p_value']:.2g} |"
+        )
+    return rows
+
+
 def main(args: Args) -> Report:
     """Run, write ``results.json`` under ``args.out``, print (tables or JSON), return the report."""
     report = run(args)
@@ -358,6 +418,19 @@ if __name__ == "__main__":
     )
     p.add_argument("--flip", type=nonnegative_float, default=d.flip, help="label flip prob.")
     p.add_argument(
+        "--label-noise",
+        type=nonnegative_float,
+        default=d.label_noise,
+        help="the flip rate the learner assumes, in [0, 0.5)",
+    )
+    p.add_argument(
+        "--compare",
+        nargs=2,
+        metavar=("BASE", "OTHER"),
+        default=None,
+        help="compare two output directories seed by seed instead of running",
+    )
+    p.add_argument(
         "--budgets", type=positive_int, nargs="+", default=list(d.budgets), help="label budgets"
     )
     p.add_argument("--samples", type=positive_int, default=d.samples, help="posterior samples")
@@ -367,4 +440,8 @@ if __name__ == "__main__":
     p.add_argument("--out", default=d.out, help="directory for results.json")
     p.add_argument("--json", action="store_true", help="print JSON")
     a = p.parse_args()
-    main(Args(**{**vars(a), "strategies": tuple(a.strategies), "budgets": tuple(a.budgets)}))
+    if a.compare is not None:
+        compare(*a.compare)
+    else:
+        fields = {k: v for k, v in vars(a).items() if k != "compare"}
+        main(Args(**{**fields, "strategies": tuple(a.strategies), "budgets": tuple(a.budgets)}))

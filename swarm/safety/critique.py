@@ -8,7 +8,9 @@ optimal actions, the label model is the softmax of Bayesian IRL with confidence 
     Pr(a in O(s) | R)     = exp(alpha Q*(s, a; R)) / Z(s),   Z(s) = sum_b exp(alpha Q*(s, b; R))
     Pr(a not in O(s) | R) = 1 - exp(alpha Q*(s, a; R)) / Z(s)
 
-so with ``D+`` the pairs labelled good and ``D-`` those labelled bad
+so with ``D+`` the pairs labelled good and ``D-`` those labelled bad (for a critic who flips a
+label with probability ``eps``, ``label_noise``, each label's probability becomes
+``(1 - eps) Pr(y | R) + eps Pr(not y | R)``; ``eps = 0`` is the seed's model)
 
     log P(D+, D- | R) = sum_{D+} (alpha Q(s, a) - LSE_b alpha Q(s, b))
                       + sum_{D-} (LSE_{b != a} alpha Q(s, b) - LSE_b alpha Q(s, b))
@@ -182,6 +184,15 @@ def _check_unit(name: str, value: object, closed: bool = False) -> float:
     return v
 
 
+def _check_noise(value: object) -> float:
+    """A label-noise rate ``eps`` in ``[0, 1/2)`` (at 1/2 a label says nothing)."""
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    v = float(value) if ok else math.nan  # type: ignore[arg-type]
+    if not 0.0 <= v < 0.5:
+        raise ValueError(f"label_noise must be a number in [0, 0.5), got {value!r}")
+    return v
+
+
 def _log_weights(weights: object, n: int) -> np.ndarray:
     """Normalized ``log p_i`` ``(n,)`` (None: uniform)."""
     if weights is None:
@@ -215,33 +226,44 @@ def _scaled_rows(q: np.ndarray, states: np.ndarray, alpha: float) -> np.ndarray:
     return alpha * (rows - rows.max(axis=-1, keepdims=True))
 
 
-def _label_log_probs(q: np.ndarray, pairs: np.ndarray, alpha: float) -> tuple[np.ndarray, ...]:
+def _label_log_probs(
+    q: np.ndarray, pairs: np.ndarray, alpha: float, eps: float = 0.0
+) -> tuple[np.ndarray, ...]:
     aq = _scaled_rows(q, pairs[:, 0], alpha)  # (..., n, A)
     n = pairs.shape[0]
     own = aq[..., np.arange(n), pairs[:, 1]]
     mask = np.arange(q.shape[-1])[None, :] == pairs[:, 1][:, None]  # (n, A)
     log_z = _lse(aq)
-    return own - log_z, _lse(np.where(mask, -np.inf, aq)) - log_z
+    lg, lb = own - log_z, _lse(np.where(mask, -np.inf, aq)) - log_z
+    if eps == 0.0:
+        return lg, lb
+    # a critic who flips a label with probability eps: (1 - eps) P(y) + eps P(not y)
+    keep, flip = math.log1p(-eps), math.log(eps)
+    return np.logaddexp(keep + lg, flip + lb), np.logaddexp(keep + lb, flip + lg)
 
 
 def critique_label_log_probs(
-    q_values: np.ndarray, pairs: np.ndarray, alpha: float
+    q_values: np.ndarray, pairs: np.ndarray, alpha: float, label_noise: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``log Pr(a in O(s) | R)`` and ``log Pr(a not in O(s) | R)`` of each pair, in log space.
+    """``log Pr(label good | R)`` and ``log Pr(label bad | R)`` of each pair, in log space.
 
     Args:
         q_values: ``(S, A)`` ``Q*(., .; R)``, or ``(N, S, A)`` one per posterior sample;
             ``A >= 2``.
         pairs: ``(n, 2)`` int ``(state, action)``.
         alpha: the label model's confidence, > 0.
+        label_noise: ``eps`` in ``[0, 1/2)``: the critic flips a label with this probability,
+            so ``Pr(good) = (1 - eps) softmax + eps (1 - softmax)`` (module docstring; 0: the
+            seed's model, ``Pr(good) = Pr(a in O(s) | R)``).
 
     Returns:
         ``(log_good, log_bad)``, each ``(n,)`` (or ``(N, n)``); ``exp`` of the two sums to 1.
     """
     alpha = check_number("alpha", alpha)
+    eps = _check_noise(label_noise)
     q = _check_q(q_values, (2, 3))
     p = _check_pairs("pairs", pairs, q.shape[-2], q.shape[-1])
-    lg, lb = _label_log_probs(q, p, alpha)
+    lg, lb = _label_log_probs(q, p, alpha, eps)
     return lg, lb
 
 
@@ -250,6 +272,7 @@ def critique_log_likelihood(
     good: np.ndarray | None,
     bad: np.ndarray | None,
     alpha: float,
+    label_noise: float = 0.0,
 ) -> float:
     """``log P(D+, D- | R)`` (module docstring), each pair counted as often as it appears.
 
@@ -258,16 +281,27 @@ def critique_log_likelihood(
         good: ``(n, 2)`` int pairs labelled good (``D+``; None or ``n = 0``: none).
         bad: ``(m, 2)`` int pairs labelled bad (``D-``).
         alpha: confidence, > 0.
+        label_noise: the critic's flip rate ``eps`` in ``[0, 1/2)``
+            (:func:`critique_label_log_probs`).
     """
     alpha = check_number("alpha", alpha)
+    eps = _check_noise(label_noise)
     q = _check_q(q_values, 2)
     g = _check_pairs("good", good, *q.shape)
     b = _check_pairs("bad", bad, *q.shape)
-    return _critique_ll(q, g, b, alpha)
+    return _critique_ll(q, g, b, alpha, eps)
 
 
-def _critique_ll(q: np.ndarray, good: np.ndarray, bad: np.ndarray, alpha: float) -> float:
+def _critique_ll(
+    q: np.ndarray, good: np.ndarray, bad: np.ndarray, alpha: float, eps: float = 0.0
+) -> float:
     total = 0.0
+    if eps > 0.0:
+        if good.shape[0]:
+            total += float(_label_log_probs(q, good, alpha, eps)[0].sum())
+        if bad.shape[0]:
+            total += float(_label_log_probs(q, bad, alpha, eps)[1].sum())
+        return total
     if good.shape[0]:
         aq = _scaled_rows(q, good[:, 0], alpha)
         total += float(np.sum(aq[np.arange(good.shape[0]), good[:, 1]] - _lse(aq)))
@@ -311,6 +345,7 @@ def critique_gains(
     alpha: float,
     weights: np.ndarray | None = None,
     divergence: str = "updated_current",
+    label_noise: float = 0.0,
 ) -> CritiqueGain:
     """The seed's ``G+(s, a)`` and ``G-(s, a)`` of each pair, from weighted posterior samples.
 
@@ -320,16 +355,19 @@ def critique_gains(
         alpha: the label model's confidence, > 0.
         weights: ``(N,)`` ``p_i >= 0`` (normalized here; None: ``1/N``, an MCMC sample).
         divergence: ``"updated_current"`` (``D(Be' || Be)``, the seed) or ``"current_updated"``.
+        label_noise: the critic's flip rate in ``[0, 1/2)`` (:func:`critique_label_log_probs`).
 
     Returns:
-        :class:`CritiqueGain` of ``(n,)`` arrays (nats).
+        :class:`CritiqueGain` of ``(n,)`` arrays (nats); ``p_good`` is the probability of the
+        label ``good``, flips included.
     """
     alpha = check_number("alpha", alpha)
+    eps = _check_noise(label_noise)
     q = _check_q(q_samples, 3, "q_samples")
     p = _check_pairs("pairs", pairs, q.shape[1], q.shape[2])
     divergence = _check_choice("divergence", divergence, DIVERGENCES)
     log_w = _log_weights(weights, q.shape[0])
-    lg, lb = _label_log_probs(q, p, alpha)  # (N, n)
+    lg, lb = _label_log_probs(q, p, alpha, eps)  # (N, n)
     p_good, g_plus = _gain(log_w, lg, divergence)
     _, g_minus = _gain(log_w, lb, divergence)
     return CritiqueGain(g_plus, g_minus, p_good)
@@ -343,6 +381,7 @@ def trajectory_info_gain(
     method: str = "predicted",
     discount: float = 0.9,
     divergence: str = "updated_current",
+    label_noise: float = 0.0,
 ) -> float:
     """The expected information gain of critiquing the pairs of one trajectory (module docstring).
 
@@ -356,11 +395,13 @@ def trajectory_info_gain(
             ``n <= MAX_JOINT_PAIRS``).
         discount: ``"predicted"``'s weight ``discount^t`` of the ``t``-th pair, in (0, 1].
         divergence: as :func:`critique_gains`.
+        label_noise: the critic's flip rate in ``[0, 1/2)`` (:func:`critique_label_log_probs`).
 
     Returns:
         The gain in nats (>= 0).
     """
     alpha = check_number("alpha", alpha)
+    eps = _check_noise(label_noise)
     q = _check_q(q_samples, 3, "q_samples")
     p = _check_pairs("pairs", pairs, q.shape[1], q.shape[2])
     method = _check_choice("method", method, TRAJECTORY_GAINS)
@@ -375,7 +416,7 @@ def trajectory_info_gain(
         )
     if n == 0:
         return 0.0
-    lg, lb = _label_log_probs(q, p, alpha)  # (N, n)
+    lg, lb = _label_log_probs(q, p, alpha, eps)  # (N, n)
     return _trajectory_gain(log_w, lg, lb, method, discount, divergence)
 
 
@@ -418,6 +459,9 @@ class CritiqueBIRL(PolicyWalkBIRL):
         alpha: the critique label model's confidence, > 0.
         c: the demonstrations' softmax confidence, > 0.
         n_samples, step, burn, thin: as :class:`~swarm.safety.birl.PolicyWalkBIRL`.
+        label_noise: the critic's flip rate ``eps`` in ``[0, 1/2)``
+            (:func:`critique_label_log_probs`; 0: the seed's model). Demonstrations are not
+            affected.
 
     Attributes (after :meth:`fit`): ``PolicyWalkBIRL``'s (``samples_``, ``log_likelihoods_`` the
     total ``log P(D+, D- | w_i) + log P(D | w_i)``, ``optimal_values_``, ``policies_``,
@@ -434,9 +478,11 @@ class CritiqueBIRL(PolicyWalkBIRL):
         step: float = 0.3,
         burn: int = 200,
         thin: int = 4,
+        label_noise: float = 0.0,
     ) -> None:
         super().__init__(c=c, n_samples=n_samples, step=step, burn=burn, thin=thin)
         self.alpha = alpha
+        self.label_noise = label_noise
 
     def fit(
         self,
@@ -465,6 +511,7 @@ class CritiqueBIRL(PolicyWalkBIRL):
         check_rng(rng)
         _check_grid(grid)
         alpha = check_number("alpha", self.alpha)
+        eps = _check_noise(self.label_noise)
         c = check_number("c", self.c)
         n_samples, step, burn, thin = self._chain_params()
         n_s, n_a = grid.n_states, grid.n_actions
@@ -475,7 +522,7 @@ class CritiqueBIRL(PolicyWalkBIRL):
         # the demonstrations' softmax term is a "good" label with confidence c (the same sum as
         # demo_log_likelihood, without scipy's per-call overhead)
         def log_lik(q: np.ndarray) -> float:
-            return _critique_ll(q, d, _EMPTY, c) + _critique_ll(q, g, b, alpha)
+            return _critique_ll(q, d, _EMPTY, c) + _critique_ll(q, g, b, alpha, eps)
 
         chain = policy_walk(
             grid, lambda w, q, pi: log_lik(q), rng, n_samples, step, burn, thin, keep_q=True
@@ -653,6 +700,8 @@ class ActiveCritiqueIRL:
             :data:`swarm.safety.active_irl.STRATEGIES`.
         var_alpha: the VaR quantile of ``demo_criterion="risk"``, in (0, 1).
         n_samples, step, burn, thin: the chain's (:class:`CritiqueBIRL`).
+        label_noise: the flip rate the learner assumes of the critic, in ``[0, 1/2)``, in the
+            posterior and in the gains (0: the seed's model).
 
     Attributes (after :meth:`fit`), ``R`` the rounds run:
         policies_: ``(R + 1, S)`` the evaluation policy after round ``0 .. R``.
@@ -685,6 +734,7 @@ class ActiveCritiqueIRL:
         step: float = 0.3,
         burn: int = 200,
         thin: int = 2,
+        label_noise: float = 0.0,
     ) -> None:
         self.strategy = strategy
         self.n_rounds = n_rounds
@@ -702,6 +752,7 @@ class ActiveCritiqueIRL:
         self.step = step
         self.burn = burn
         self.thin = thin
+        self.label_noise = label_noise
 
     def _check(self) -> None:
         _check_choice("strategy", self.strategy, CRITIQUE_STRATEGIES)
@@ -724,9 +775,18 @@ class ActiveCritiqueIRL:
         _check_choice("eval_policy", self.eval_policy, EVAL_POLICIES)
         _check_choice("demo_criterion", self.demo_criterion, STRATEGIES)
         _check_unit("var_alpha", self.var_alpha)
+        _check_noise(self.label_noise)
 
     def _make(self) -> CritiqueBIRL:
-        return CritiqueBIRL(self.alpha, self.c, self.n_samples, self.step, self.burn, self.thin)
+        return CritiqueBIRL(
+            self.alpha,
+            self.c,
+            self.n_samples,
+            self.step,
+            self.burn,
+            self.thin,
+            label_noise=self.label_noise,
+        )
 
     def _pi_eval(self, birl: CritiqueBIRL, grid: FeatureGrid) -> np.ndarray:
         return map_policy(birl, grid) if self.eval_policy == "map" else mean_policy(birl, grid)
@@ -809,6 +869,7 @@ class ActiveCritiqueIRL:
                             method=self.trajectory_gain,
                             discount=self.gain_discount,
                             divergence=self.divergence,
+                            label_noise=self.label_noise,
                         )
                         for p in fresh
                     ]

@@ -67,6 +67,35 @@ def test_likelihood_equals_brute_force_enumeration_of_every_labelling():
     assert critique_log_likelihood(q, None, np.zeros((0, 2), dtype=int), alpha) == 0.0
 
 
+@pytest.mark.parametrize("eps", [0.1, 0.35])
+def test_noisy_label_likelihood_equals_brute_force_and_bounds_a_contradiction(eps):
+    q, alpha = Q_CORRIDOR, 2.0
+    pairs = [(s, a) for s in range(2) for a in range(4)]
+    total = 0.0
+    for labels in itertools.product((True, False), repeat=len(pairs)):
+        good = np.array([p for p, y in zip(pairs, labels, strict=True) if y], dtype=int)
+        bad = np.array([p for p, y in zip(pairs, labels, strict=True) if not y], dtype=int)
+        brute = 1.0
+        for (s, a), y in zip(pairs, labels, strict=True):
+            pg = (1 - eps) * _p_good(q, s, a, alpha) + eps * (1 - _p_good(q, s, a, alpha))
+            brute *= pg if y else 1.0 - pg
+        got = critique_log_likelihood(
+            q, good.reshape(-1, 2), bad.reshape(-1, 2), alpha, label_noise=eps
+        )
+        assert got == pytest.approx(math.log(brute), rel=1e-12, abs=1e-12)
+        total += math.exp(got)
+    assert total == pytest.approx(1.0, rel=1e-12)
+    # eps = 0 is the seed's model, exactly
+    lg0, lb0 = critique_label_log_probs(q, np.array([[0, 3], [1, 2]]), alpha)
+    lg, lb = critique_label_log_probs(q, np.array([[0, 3], [1, 2]]), alpha, label_noise=0.0)
+    assert np.array_equal(lg, lg0) and np.array_equal(lb, lb0)
+    # with a huge alpha a "bad" label on the one optimal action costs log(eps + ...), not
+    # -alpha / 2: a flipped label cannot outweigh everything else
+    got = critique_log_likelihood(q, None, np.array([[0, 3]]), 1e4, label_noise=eps)
+    assert got == pytest.approx(math.log(eps), rel=1e-12)
+    assert critique_log_likelihood(q, None, np.array([[0, 3]]), 1e4) < -4000
+
+
 def test_likelihood_is_finite_and_exact_for_a_huge_alpha():
     q, alpha = Q_CORRIDOR, 1e4
     # bad label on the unique optimal action of cell 0: log(1 - softmax) = LSE of the three
@@ -128,12 +157,13 @@ def test_gains_by_hand_with_three_samples():
     np.testing.assert_array_equal(same.g_minus, 0.0)
 
 
-def _brute_gain(q, pairs, alpha, w, direction):
+def _brute_gain(q, pairs, alpha, w, direction, eps=0.0):
     """G+ and G- per pair by loops: explicit reweighting and KL sums."""
     w = np.asarray(w, dtype=float) / np.sum(w)
     out = []
     for s, a in pairs:
         pg = np.array([_p_good(qi, s, a, alpha) for qi in q])
+        pg = (1 - eps) * pg + eps * (1 - pg)
         terms = []
         for lik in (pg, 1.0 - pg):
             p_y = float(w @ lik)
@@ -157,6 +187,12 @@ def test_gains_equal_a_brute_force_with_weights(direction):
     brute = _brute_gain(q, pairs, 2.5, w, direction)
     np.testing.assert_allclose(gain.g_plus, brute[:, 0], rtol=1e-10)
     np.testing.assert_allclose(gain.g_minus, brute[:, 1], rtol=1e-10)
+    # a critic who flips 20 % of the labels: less to learn from each, by the same sums
+    noisy = critique_gains(q, pairs, 2.5, w * 7.0, direction, label_noise=0.2)
+    brute_noisy = _brute_gain(q, pairs, 2.5, w, direction, eps=0.2)
+    np.testing.assert_allclose(noisy.g_plus, brute_noisy[:, 0], rtol=1e-10)
+    np.testing.assert_allclose(noisy.g_minus, brute_noisy[:, 1], rtol=1e-10)
+    assert np.all(noisy.g_plus + noisy.g_minus < gain.g_plus + gain.g_minus)
     # the predictive P(+) = sum_i p_i Pr(a in O(s) | w_i), not P(-)
     p_good = [w @ [_p_good(qi, s, a, 2.5) for qi in q] for s, a in pairs]
     np.testing.assert_allclose(gain.p_good, p_good, rtol=1e-12)
@@ -204,15 +240,19 @@ def test_trajectory_gains_equal_brute_force():
     assert trajectory_info_gain(q, np.zeros((0, 2), dtype=int), alpha) == 0.0
 
 
-@pytest.mark.parametrize("data", ["bad only", "good, bad and a demo"])
+@pytest.mark.parametrize("data", ["bad only", "good, bad and a demo", "noisy labels"])
 def test_sampler_matches_the_exact_posterior_of_a_two_feature_task(data):
     # k = 2: the L1 circle is 4 segments w = (s1 u, s2 (1 - u)), u ~ U(0, 1) under the prior;
     # the posterior of E[w_1 - w_0] and P(w_1 > w_0) is a 1-d integral per segment
     phi = np.eye(2)[[0, 1, 0, 1, 0, 0]]
     g = FeatureGrid(3, 2, phi, np.array([-0.3, 0.7]), np.array([0, 2]), 1.0, 0.8)
     _, _, pi = g.policy_iteration()
+    eps = 0.0
     if data == "bad only":  # three non-optimal moves labelled bad (the prior has E = 0)
         good, bad, demos, alpha, c = None, np.array([[0, 2], [2, 3], [4, 0]]), None, 3.0, 1.0
+    elif data == "noisy labels":  # the same, and one optimal move labelled bad, eps = 0.2
+        good, demos, alpha, c, eps = None, None, 3.0, 1.0, 0.2
+        bad = np.array([[0, 2], [2, 3], [4, 0], [5, pi[5]]])
     else:
         good = np.array([[0, pi[0]], [5, pi[5]]])
         bad = np.array([[2, (pi[2] + 1) % 4], [4, (pi[4] + 2) % 4]])
@@ -222,14 +262,17 @@ def test_sampler_matches_the_exact_posterior_of_a_two_feature_task(data):
     log_lik = []
     for w in ws:
         q = g.policy_iteration(w)[1]
-        ll = critique_log_likelihood(q, good, bad, alpha)
+        ll = critique_log_likelihood(q, good, bad, alpha, label_noise=eps)
         log_lik.append(ll + (0.0 if demos is None else demo_log_likelihood(q, demos, c)))
     lik = np.exp(np.array(log_lik) - max(log_lik))
     gap = ws[:, 1] - ws[:, 0]
     exact_mean = lik @ gap / lik.sum()
     exact_p = lik @ (gap > 0) / lik.sum()
-    assert exact_mean > 0.4  # the labels move the posterior well away from the prior's 0
-    birl = CritiqueBIRL(alpha=alpha, c=c, n_samples=1500, step=1.0, burn=200, thin=2)
+    # the labels move the posterior well away from the prior's 0 (less with a contradiction)
+    assert exact_mean > (0.2 if eps else 0.4)
+    birl = CritiqueBIRL(
+        alpha=alpha, c=c, n_samples=1500, step=1.0, burn=200, thin=2, label_noise=eps
+    )
     birl.fit(g, demos, np.random.default_rng(0), good=good, bad=bad)
     s = birl.samples_[:, 1] - birl.samples_[:, 0]
     for stat, exact in ((s, exact_mean), (s > 0, exact_p)):
@@ -241,7 +284,7 @@ def test_sampler_matches_the_exact_posterior_of_a_two_feature_task(data):
     for i in (0, 1234, 1499):
         q = g.policy_iteration(birl.samples_[i])[1]
         np.testing.assert_allclose(birl.q_values_[i], q, atol=1e-10)
-        ll = critique_log_likelihood(q, good, bad, alpha)
+        ll = critique_log_likelihood(q, good, bad, alpha, label_noise=eps)
         ll += 0.0 if demos is None else demo_log_likelihood(q, demos, c)
         assert birl.log_likelihoods_[i] == pytest.approx(ll, rel=1e-9)
 
@@ -407,6 +450,7 @@ def _round0_chain(learner: ActiveCritiqueIRL, g, init, seed: int) -> CritiqueBIR
     [
         dict(trajectory_gain="joint", divergence="current_updated"),
         dict(trajectory_gain="predicted", gain_discount=0.5),
+        dict(trajectory_gain="predicted", label_noise=0.25),
     ],
 )
 def test_loop_scores_with_its_own_label_model_and_options(options):
@@ -423,8 +467,17 @@ def test_loop_scores_with_its_own_label_model_and_options(options):
         method=options["trajectory_gain"],
         discount=options.get("gain_discount", 0.9),
         divergence=options.get("divergence", "updated_current"),
+        label_noise=options.get("label_noise", 0.0),
     )
     assert learner.candidate_scores_[0][j] == pytest.approx(want, rel=1e-12)
+    # the refitted posterior's label model is the learner's too
+    assert learner.birl_.label_noise == options.get("label_noise", 0.0)
+    log_lik = critique_log_likelihood(
+        learner.birl_.q_values_[0], learner.good_, learner.bad_, 4.0,
+        label_noise=learner.birl_.label_noise,
+    )  # fmt: skip
+    demo_part = demo_log_likelihood(learner.birl_.q_values_[0], learner.demos_, 25.0)
+    assert learner.birl_.log_likelihoods_[0] == pytest.approx(log_lik + demo_part, rel=1e-9)
     # the demonstrations' confidence c is not the critique model's alpha
     other = trajectory_info_gain(b0.q_values_, learner.queries_[0], 25.0, **_gain_kw(options))
     assert abs(other - want) > 1e-3 * want
@@ -435,6 +488,7 @@ def _gain_kw(options: dict) -> dict:
         method=options["trajectory_gain"],
         discount=options.get("gain_discount", 0.9),
         divergence=options.get("divergence", "updated_current"),
+        label_noise=options.get("label_noise", 0.0),
     )
 
 
@@ -546,6 +600,18 @@ def test_bad_inputs_raise_with_expected_and_got():
         (
             lambda: critique_log_likelihood(q, None, None, math.inf),
             "alpha must be a finite number > 0, got inf",
+        ),
+        (
+            lambda: critique_log_likelihood(q, None, None, 1.0, label_noise=0.5),
+            "label_noise must be a number in [0, 0.5), got 0.5",
+        ),
+        (
+            lambda: critique_label_log_probs(q, np.array([[0, 0]]), 1.0, label_noise=True),
+            "label_noise must be a number in [0, 0.5), got True",
+        ),
+        (
+            lambda: CritiqueBIRL(label_noise=-0.1).fit(corridor(), None, np.random.default_rng(0)),
+            "label_noise must be a number in [0, 0.5), got -0.1",
         ),
         (lambda: critique_gains(q, np.array([[0, 0]]), 1.0), "q_samples must have shape (N, S, A)"),
         (

@@ -221,3 +221,33 @@ def test_bad_counts_are_refused_at_parse_time():
     )
     assert done.returncode == 2
     assert "argument --seeds: expected a positive integer, got 0" in done.stderr
+
+
+def test_compare_two_runs_seed_by_seed_and_the_learner_gets_its_label_noise(tmp_path, capsys):
+    base = tiny(tmp_path, strategies=("info_gain",), flip=0.2, out=str(tmp_path / "a"))
+    noisy = tiny(tmp_path, strategies=("info_gain",), flip=0.2, label_noise=0.2,
+                 out=str(tmp_path / "b"))  # fmt: skip
+    assert tool.make_learner(noisy, "info_gain").label_noise == 0.2
+    ra, rb = tool.main(base), tool.main(noisy)
+    assert ra.args["label_noise"] == 0.0 and rb.args["label_noise"] == 0.2  # recorded
+    capsys.readouterr()
+    rows = tool.compare(tmp_path / "a", tmp_path / "b")
+    assert [(r["strategy"], r["metric"]) for r in rows] == [
+        ("info_gain", "evd"),
+        ("info_gain", "wrong"),
+    ]
+    for r, metric in zip(rows, ("evd", "wrong"), strict=True):
+        a = [np.mean(run[1:]) for run in getattr(ra, metric)["info_gain"]]
+        b = [np.mean(run[1:]) for run in getattr(rb, metric)["info_gain"]]
+        lower = sum(y < x - 1e-12 for x, y in zip(a, b, strict=True))
+        higher = sum(y > x + 1e-12 for x, y in zip(a, b, strict=True))
+        assert (r["other_lower"], r["other_higher"]) == (lower, higher)
+        assert r["other_lower"] + r["ties"] + r["other_higher"] == 2
+        assert r["median_base"] == pytest.approx(float(np.median(a)))
+    assert "| info_gain | evd |" in capsys.readouterr().out
+    other_seeds = tiny(tmp_path, strategies=("info_gain",), seeds=1, out=str(tmp_path / "c"))
+    tool.main(other_seeds)
+    with pytest.raises(ValueError, match="compare runs of the same seeds and rounds"):
+        tool.compare(tmp_path / "a", tmp_path / "c")
+    with pytest.raises(ValueError, match="results.json"):
+        tool.compare(tmp_path / "a", tmp_path / "nothing")
