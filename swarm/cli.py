@@ -214,7 +214,10 @@ def _cmd_learn(args: argparse.Namespace) -> int:
         if viz is not None:
             est = res.estimated_utility[-1]
             err = res._running_error[-1]
-            viz.log_learning(q, "robot_0", res.true_utility[-1], None if est != est else est, q)
+            deployed = res.deployed_true_utility[-1] if res.deployed_true_utility else None
+            viz.log_learning(
+                q, "robot_0", res.true_utility[-1], None if est != est else est, q, deployed
+            )
             viz.log_teacher(q, res.teacher_id, q, None if err != err else err)
         if show:
             bar = "#" * int(30 * q / args.queries)

@@ -27,6 +27,7 @@ entity path                             archetype                   logged
 ``learning/true_utility/<robot>``       Scalars                     ``query`` (+ ``step``)
 ``learning/estimated_utility/<robot>``  Scalars                     ``query`` (+ ``step``)
 ``learning/queries/<robot>``            Scalars                     ``query`` (+ ``step``)
+``learning/deployed_utility/<robot>``   Scalars                     ``query`` (safe deployments)
 ``teachers/answers/<teacher>``          Scalars                     ``query`` (+ ``step``)
 ``teachers/error_rate/<teacher>``       Scalars                     ``query`` (+ ``step``)
 ``teachers/competence/<t>/<robot>``     Scalars                     ``query`` (+ ``step``)
@@ -718,6 +719,7 @@ class Viz:
         true_utility: float | None,
         estimated_utility: float | None,
         n_queries: int,
+        deployed_utility: float | None = None,
     ) -> None:
         """Log one robot's learning state after query ``query_index``.
 
@@ -730,6 +732,8 @@ class Viz:
             true_utility: the hidden utility of the robot's current best (None: not logged).
             estimated_utility: the robot's own estimate of it (None: not logged).
             n_queries: the robot's number of queries so far.
+            deployed_utility: with a safe deployment, the hidden utility of the robot's deployed
+                controller (None: not logged).
         """
         q = _index("query_index", query_index)
         r = _name("robot", robot_id)
@@ -739,6 +743,9 @@ class Viz:
             if estimated_utility is None
             else _finite("estimated_utility", estimated_utility),
             "queries": float(_index("n_queries", n_queries)),
+            "deployed_utility": None
+            if deployed_utility is None
+            else _finite("deployed_utility", deployed_utility),
         }
         color = self._robot_color(r)
         with self._lock:
@@ -1125,6 +1132,10 @@ def blueprint(
         rrb.TimeSeriesView(name="estimated utility", origin="/learning/estimated_utility"),
         rrb.Tabs(
             rrb.TimeSeriesView(name="queries per robot", origin="/learning/queries"),
+            rrb.TimeSeriesView(
+                name="hidden utility of the deployed controller",
+                origin="/learning/deployed_utility",
+            ),
             rrb.TimeSeriesView(name="teacher answers", origin="/teachers/answers"),
             rrb.TimeSeriesView(name="teacher error rate", origin="/teachers/error_rate"),
             rrb.TimeSeriesView(name="competence estimates", origin="/teachers/competence"),

@@ -1,7 +1,8 @@
 """Watching a running swarm in Rerun: learning curves, teachers and open query links.
 
 `RunObserver` is an ``on_step`` callback of `swarm.nodes.run.run_swarm`: after each loop step it
-logs, on the ``query`` timeline, each robot's hidden utility, estimated utility and answer count,
+logs, on the ``query`` timeline, each robot's hidden utility, estimated utility and answer count
+(and its deployed controller's hidden utility with safe deployments),
 each teacher's answers, measured error rate and the robots' competence estimates of it, each
 robot's current best behaviour in the arena (the tracks of its best's demonstration, redrawn when
 a best changes; `Viz.log_best_paths`), and a robot -> teacher link, from where that behaviour
@@ -51,6 +52,7 @@ class RunObserver:
                 _finite(row.get("true_utility")),
                 _finite(row.get("estimated_utility")),
                 int(row["query"]),
+                _finite(row.get("deployed_true_utility")),  # with safe deployments only
             )
             c = _finite(row.get(f"competence:{teacher}"))
             competence: dict[int | str, float] | None = None if c is None else {robot: c}

@@ -191,14 +191,25 @@ def test_the_defaults_formatter_adds_a_default_once_and_never_an_empty_one():
         assert f"{bare} (default" not in text
 
 
-def test_learn_with_a_safe_deployment_reports_it_in_its_json(capsys):
+def test_learn_with_a_safe_deployment_reports_it_in_its_json(tmp_path, capsys):
     argv = ["learn", "arena", "--queries", "2", "--set", "horizon=30", "--json"]
     argv += ["--learner-params", "popsize=4,generations=1", "--safe-deploy"]
+    argv += ["--rerun", "save", str(tmp_path / "r.rrd")]
     assert main([*argv, "--deploy-params", "episodes=20,steps=3,bound=t"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["deploy_params"]["episodes"] == 20 and out["deploy_params"]["bound"] == "t"
     assert [r["query"] for r in out["deploy_records"]] == [1, 2]
     assert len(out["deployed_true_utility"]) == 2
+    # the recording has the deployed controller's hidden utility after each query
+    from rerun.chunk import RrdReader
+
+    logged = [
+        v[0]
+        for c in RrdReader(tmp_path / "r.rrd").stream().to_chunks()
+        if not c.is_static and c.entity_path == "/learning/deployed_utility/robot_0"
+        for v in c.to_record_batch().to_pydict()["Scalars:scalars"]
+    ]
+    assert logged == pytest.approx(out["deployed_true_utility"])
 
 
 def test_learn_with_weight_noise_deploys_on_the_blurred_occupancy_histogram(capsys):

@@ -327,6 +327,7 @@ def test_run_observer_records_learning_teachers_and_links(tmp_path):
         teacher_ids(config.teachers)
     )
     assert any(p.startswith("/world/links") for p in rows)
+    assert not any(p.startswith("/learning/deployed_utility/") for p in rows)  # no deployment
     # links were open while queries were out, and all closed at the end
     assert max(seen_open) >= 1 and seen_open[-1] == 0
     # each robot is drawn where its best behaviour ends, and links start there (they were
@@ -417,7 +418,7 @@ def test_cli_run_with_safe_deployments_over_zenoh_records_and_resumes_them(tmp_p
     d = tmp_path / "run"
     argv = [
         "run", "arena", "--teachers", "oracle", "--set", "horizon=30", "--robots", "2",
-        "--learner-params", "popsize=4,generations=1", "--deadline", "5", "--rerun", "none",
+        "--learner-params", "popsize=4,generations=1", "--deadline", "5",
         "--safe-deploy", "--deploy-params", "episodes=20,steps=5,bound=t",
     ]  # fmt: skip
     assert main([*argv, "--queries", "3", "--out", str(d)]) == 0
@@ -428,6 +429,17 @@ def test_cli_run_with_safe_deployments_over_zenoh_records_and_resumes_them(tmp_p
     with open(d / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6 and all(r["deployed_true_utility"] != "" for r in rows)
+    # the recording has the deployed controller's hidden utility beside the best's, per answer
+    from rerun.chunk import RrdReader
+
+    logged = {}
+    for c in RrdReader(d / "recording.rrd").stream().to_chunks():
+        if not c.is_static and c.entity_path.startswith("/learning/deployed_utility/"):
+            values = c.to_record_batch().to_pydict()["Scalars:scalars"]
+            logged.setdefault(c.entity_path.rsplit("/", 1)[1], []).extend(v[0] for v in values)
+    for r in ("r0", "r1"):
+        want = [float(x["deployed_true_utility"]) for x in rows if x["robot"] == r]
+        assert logged[r] == pytest.approx(want)
     with ArchiveStore(d / "archive.sqlite") as store:
         switches = {r: len(store.deployments(r)) for r in ("r0", "r1")}
     for r in ("r0", "r1"):
