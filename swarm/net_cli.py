@@ -167,6 +167,13 @@ def register(subparsers: Any) -> None:
     r.add_argument("--out", type=Path, default=None, help="run directory (default runs/<id>)")
     r.add_argument("--resume", type=Path, default=None, help="continue the run in DIR")
     r.add_argument(
+        "--processes",
+        type=positive_int,
+        default=None,
+        help="robot processes, for several cores: this one hosts the first robots, each other "
+        "a `swarm robots` on DIR/shards/<k> (default: 1; a resume keeps the run's)",
+    )
+    r.add_argument(
         "--timeout", type=positive_float, default=None, help="stop after [s] (default: when done)"
     )
     add_rerun(r, "default: save recording.rrd in the run directory")
@@ -352,6 +359,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         config = load_config(args.resume)
         out = args.resume
         _warn_ignored_on_resume(args, config)
+        recorded = json.loads((Path(out) / "run.json").read_text()).get("processes", 1)
+        if args.processes is not None and args.processes != recorded:
+            print(
+                f"swarm run: ignored: --processes {args.processes} (the run has {recorded}: "
+                "its robots' archives are where those processes left them)",
+                file=sys.stderr,
+                flush=True,
+            )
+        args.processes = recorded
     else:
         for flag, default in _RUN_DEFAULTS.items():
             if getattr(args, flag) is None:
@@ -359,6 +375,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         config = _run_config(args, robots=args.robots, teachers=_teacher_specs(args.teachers))
         out = args.out or _fresh_run_dir(config.scenario)
         _refuse_existing_run(out)
+    from swarm.nodes.run import check_processes
+
+    args.processes = check_processes(1 if args.processes is None else args.processes, config)
+    if args.processes > 1 and (args.user is not None or args.zenoh_config is not None):
+        raise ValueError(
+            "--processes > 1 starts the other robot processes without credentials: with "
+            "--user or --zenoh-config, start them yourself (`swarm robots`, one --user each)"
+        )
     created = not Path(out).exists()
     stop = _stop_on_signals()
     from swarm.nodes.observe import RunObserver
@@ -520,6 +544,7 @@ def _run(config, out, args: argparse.Namespace, stop, on_step):
         timeout_s=args.timeout,
         stop=stop,
         on_step=on_step,
+        processes=args.processes,
     )
 
 

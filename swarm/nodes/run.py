@@ -354,20 +354,124 @@ def write_metrics(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
     write_metrics_csv(rows, path)
 
 
-def write_deploy_decisions(path: Path, store: ArchiveStore, robots: Sequence[str]) -> int:
+def write_deploy_decisions(
+    path: Path,
+    store: ArchiveStore,
+    robots: Sequence[str],
+    *more: tuple[ArchiveStore, Sequence[str]],
+) -> int:
     """Write ``deploy_decisions.csv``: every stored safe-deployment decision of ``robots``
-    (`ArchiveStore.deploy_decisions`), a row each: ``robot`` then `DECISION_FIELDS` (nan for a
-    step or bound the gate did not compute, ``-inf`` for a bound that collapsed). Returns the
-    number of rows."""
+    (`ArchiveStore.deploy_decisions`; then those of each ``(store, robots)`` in ``more``, e.g.
+    a run's other processes), a row each: ``robot`` then `DECISION_FIELDS` (nan for a step or
+    bound the gate did not compute, ``-inf`` for a bound that collapsed). Returns the number of
+    rows."""
     n = 0
     with open(path, "w", newline="") as f:
         out = csv.writer(f)
         out.writerow(["robot", *DECISION_FIELDS])
-        for rid in robots:
-            for d in store.deploy_decisions(rid):
-                out.writerow([rid, *(d[k] for k in DECISION_FIELDS)])
-                n += 1
+        for st, rids in ((store, robots), *more):
+            for rid in rids:
+                for d in st.deploy_decisions(rid):
+                    out.writerow([rid, *(d[k] for k in DECISION_FIELDS)])
+                    n += 1
     return n
+
+
+def shard_ids(ids: Sequence[str], processes: int) -> list[list[str]]:
+    """``ids`` cut into ``processes`` contiguous runs as even as can be (the first ones one
+    longer): ``r0 r1 | r2 r3 | r4`` for 5 robots in 3 processes."""
+    k, extra = divmod(len(ids), processes)
+    out, start = [], 0
+    for i in range(processes):
+        end = start + k + (1 if i < extra else 0)
+        out.append(list(ids[start:end]))
+        start = end
+    return out
+
+
+def check_processes(processes: object, config: RunConfig) -> int:
+    """``processes`` as a count of robot processes for ``config``'s robots (1 to one per robot)."""
+    n = check_count("processes", processes, 1)
+    if n > len(config.ids):
+        raise ValueError(
+            f"processes must be at most the run's {len(config.ids)} robots (one robot per "
+            f"process at most), got {n}"
+        )
+    return n
+
+
+def shard_dir(out: str | Path, k: int) -> Path:
+    """The run directory of the ``k``-th other robot process of a run (``k >= 1``)."""
+    return Path(out) / "shards" / str(k)
+
+
+class _Shard:
+    """Another process hosting some of the run's robots: ``swarm robots --resume`` on its own
+    run directory under ``shards/`` (its archive, metrics and log), connected to the run's hub."""
+
+    def __init__(self, out: Path, k: int, config: RunConfig, ids: list[str], endpoint: str):
+        import subprocess
+        import sys
+
+        self.k, self.ids, self.dir = k, ids, shard_dir(out, k)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        record = self.dir / "run.json"
+        if not record.exists():  # a resumed run's shards keep theirs
+            shard = {**config.to_json(), "robots": len(ids), "robot_ids": ids, "teachers": []}
+            record.write_text(
+                json.dumps({"config": shard, "plugins": loaded_plugins(), "shard_of": str(out)})
+            )
+        plugins = [a for m in loaded_plugins() for a in ("--plugin", m)]
+        cmd = [sys.executable, "-m", "swarm.cli", *plugins, "robots", "--connect", endpoint]
+        self._log = open(self.dir / "log.txt", "a")  # noqa: SIM115  (closed in stop)
+        self.proc = subprocess.Popen(
+            [*cmd, "--resume", str(self.dir)],
+            stdin=subprocess.DEVNULL,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+        )
+
+    def answers(self) -> dict[str, int]:
+        """Answers per robot in the shard's archive so far (read-only; {} before it exists)."""
+        import sqlite3
+
+        path = self.dir / "archive.sqlite"
+        if not path.exists():
+            return {}
+        try:
+            con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)
+            try:
+                q = "SELECT robot, COUNT(*) FROM events WHERE kind = 'answer' GROUP BY robot"
+                return {str(r): int(n) for r, n in con.execute(q)}
+            finally:
+                con.close()
+        except sqlite3.Error:  # not yet created, or busy
+            return {}
+
+    def stop(self, grace_s: float = 15.0) -> int | None:
+        """Ask the process to stop (SIGTERM: it stores what it has and exits), kill it after
+        ``grace_s``; its exit code."""
+        import subprocess
+
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+def _local(endpoint: str) -> str:
+    """An endpoint another process of this machine can connect to (a wildcard listen address
+    becomes loopback)."""
+    proto, _, rest = endpoint.partition("/")
+    host, sep, port = rest.rpartition(":")
+    if host in ("0.0.0.0", "[::]", "::"):
+        return f"{proto}/127.0.0.1{sep}{port}"
+    return endpoint
 
 
 @dataclass
@@ -415,7 +519,66 @@ def _queries_to_goal(rows: Sequence[Mapping[str, Any]]) -> dict[str, int | None]
     return out
 
 
-def _progress_line(host: RobotHost, pool: TeacherPool | None) -> str:
+def _summary(
+    out: Path,
+    endpoint: str,
+    host: RobotHost,
+    rows: Sequence[Mapping[str, Any]],
+    switches: Mapping[str, int],
+    others_done: bool,
+    seconds: float,
+) -> RunSummary:
+    """The run's summary: this process's robots from their nodes, the other processes' from
+    the metrics rows of their archives (``switches``: their stored switches per robot)."""
+    mine = {n.robot_id for n in host.robots}
+    last: dict[str, Mapping[str, Any]] = {}
+    per_teacher: dict[str, int] = {}
+    for node in host.robots:
+        for t, n in node.answers.items():
+            per_teacher[t] = per_teacher.get(t, 0) + n
+    for row in rows:
+        rid = str(row["robot"])
+        if rid in mine:
+            continue
+        last[rid] = row  # rows are in query order per robot
+        per_teacher[str(row["teacher"])] = per_teacher.get(str(row["teacher"]), 0) + 1
+    answers = {n.robot_id: n.n_answers for n in host.robots}
+    answers.update({rid: int(row["query"]) for rid, row in last.items()})
+    true_utility = {
+        n.robot_id: float(n.truth.utility(n.brain.best.demo))
+        for n in host.robots
+        if n.brain.best is not None and n.truth is not None
+    }
+    true_utility.update({rid: float(row["true_utility"]) for rid, row in last.items()})
+    deployed = {
+        n.robot_id: (n.deployed_truth()[0], n.deployment.n_switches_)
+        for n in host.robots
+        if n.deployment is not None and n.deployment.started
+    }
+    deployed.update(
+        {
+            rid: (float(row["deployed_true_utility"]), switches.get(rid, 0))
+            for rid, row in last.items()
+            if "deployed_true_utility" in row
+        }
+    )
+    return RunSummary(
+        out=out,
+        endpoint=endpoint,
+        done=host.done and others_done,
+        answers=answers,
+        answers_per_teacher=per_teacher,
+        true_utility=true_utility,
+        queries_to_goal=_queries_to_goal(rows),
+        reassigned=sum(n.n_reassigned for n in host.robots),
+        rejected=sum(sum(n.rejections.values()) for n in host.robots),
+        seconds=seconds,
+        gossip=sum(n.n_gossip for n in host.robots),
+        deployed=deployed,
+    )
+
+
+def _progress_line(host: RobotHost, pool: TeacherPool | None, others: Sequence[_Shard] = ()) -> str:
     utils = []
     for node in host.robots:
         best = node.brain.best
@@ -431,7 +594,11 @@ def _progress_line(host: RobotHost, pool: TeacherPool | None) -> str:
         for t, n in node.answers.items():
             per_teacher[t] = per_teacher.get(t, 0) + n
     teachers = ", ".join(f"{t}: {n}" for t, n in sorted(per_teacher.items()))
-    return f"robots [{'; '.join(utils)}] | answers per teacher {{{teachers}}}"
+    line = f"robots [{'; '.join(utils)}] | answers per teacher {{{teachers}}}"
+    for sh in others:  # the other processes' robots: their answers so far, from their archives
+        got = sh.answers()
+        line += f" | process {sh.k} [{'; '.join(f'{r} {got.get(r, 0)}q' for r in sh.ids)}]"
+    return line
 
 
 def run_swarm(
@@ -448,6 +615,7 @@ def run_swarm(
     timeout_s: float | None = None,
     stop: threading.Event | None = None,
     on_step: Callable[[RobotHost, StepReport], Any] | None = None,
+    processes: int = 1,
 ) -> RunSummary:
     """Run a swarm over Zenoh until every robot has ``config.queries`` answers (module doc).
 
@@ -466,6 +634,12 @@ def run_swarm(
         stop: stop early when set (e.g. by a signal handler).
         on_step: called after every loop step with the host and the step's report (e.g. the
             Rerun observer of `swarm.nodes.observe`); it runs on the loop's thread.
+        processes: robot processes (1 to one per robot): this one hosts the first of
+            `shard_ids`' runs of robots, and each other run is a ``swarm robots`` process on
+            ``out/shards/<k>`` (its own archive and ``log.txt``), connected to the hub;
+            ``metrics.csv`` and the summary cover every robot, the Rerun observer and the
+            progress line's utilities this process's robots. Not with credentials (each process
+            would need a user of its own).
 
     Returns:
         The summary; ``metrics.csv`` and ``run.json`` are written in ``out`` even when the run
@@ -476,6 +650,13 @@ def run_swarm(
 
     if listen is not None and connect is not None:
         raise ValueError("give either listen (host the hub) or connect (join a hub), not both")
+    processes = check_processes(processes, config)
+    if processes > 1 and (user is not None or zenoh_config_file is not None):
+        raise ValueError(
+            "processes > 1 runs the other robot processes without credentials: with a user or "
+            "a Zenoh config file, start them yourself (`swarm robots`, one --user each)"
+        )
+    shards = shard_ids(config.ids, processes)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "run.json").write_text(
@@ -485,10 +666,12 @@ def run_swarm(
                 "listen": listen,
                 "connect": connect,
                 "plugins": loaded_plugins(),
+                "processes": processes,
             },
             indent=2,
         )
     )
+    others: list[_Shard] = []
     router: Bus | None = None
     client: Bus | None = None
     pool: TeacherPool | None = None
@@ -504,18 +687,22 @@ def run_swarm(
         client = open_client(
             endpoint, user=user, password=password, zenoh_config_file=zenoh_config_file
         )
-        robots = build_robots(config, store)
+        robots = build_robots(config, store, shards[0])
         host = RobotHost(client, config.swarm_id, robots, store, gossip=config.gossip).start()
         if config.teachers:
             pool = TeacherPool(
                 client, config.swarm_id, build_teachers(config), scenario=config.scenario
             ).start_thread()
+        for k, ids in enumerate(shards[1:], 1):
+            others.append(_Shard(out, k, config, ids, _local(endpoint)))
         if progress is not None:
             progress(f"swarm {config.swarm_id}: hub {endpoint}, run directory {out}")
             progress(
                 f"each robot's status, from another terminal: swarm status --connect {endpoint} "
                 f"--swarm-id {config.swarm_id}"
             )
+            for sh in others:
+                progress(f"robots {','.join(sh.ids)} in process {sh.proc.pid} ({sh.dir})")
             if not config.teachers:
                 progress(
                     "no simulated teachers: the robots wait for outside teachers, e.g. "
@@ -523,48 +710,56 @@ def run_swarm(
                 )
         last = time.monotonic()
         end = math.inf if timeout_s is None else t0 + timeout_s
-        while not host.done and time.monotonic() < end and not (stop is not None and stop.is_set()):
+        failed: dict[int, int] = {}
+
+        def running() -> bool:
+            for sh in others:
+                rc = sh.proc.poll()
+                if rc not in (None, 0) and sh.k not in failed:
+                    failed[sh.k] = rc
+                    if progress is not None:
+                        progress(
+                            f"robot process {sh.k} exited with code {rc}: see {sh.dir}/log.txt"
+                        )
+            return not host.done or any(sh.proc.poll() is None for sh in others)
+
+        while running() and time.monotonic() < end and not (stop is not None and stop.is_set()):
             report = host.step(0.02)
             if on_step is not None:
                 on_step(host, report)
             if progress is not None and time.monotonic() - last >= progress_period_s:
                 last = time.monotonic()
-                progress(_progress_line(host, pool))
+                progress(_progress_line(host, pool, others))
+        codes = {sh.k: sh.stop() for sh in others}  # each stores what it has before exiting
+        others_done = all(rc == 0 for rc in codes.values())
         if progress is not None:
-            progress(_progress_line(host, pool))
+            progress(_progress_line(host, pool, others))
         rows = store.metrics()
-        write_metrics(out / "metrics.csv", rows)
-        if config.safe_deploy is not None:
-            write_deploy_decisions(
-                out / "deploy_decisions.csv", store, [n.robot_id for n in host.robots]
-            )
-        per_teacher: dict[str, int] = {}
-        for node in host.robots:
-            for t, n in node.answers.items():
-                per_teacher[t] = per_teacher.get(t, 0) + n
-        return RunSummary(
-            out=out,
-            endpoint=endpoint,
-            done=host.done,
-            answers={n.robot_id: n.n_answers for n in host.robots},
-            answers_per_teacher=per_teacher,
-            true_utility={
-                n.robot_id: float(n.truth.utility(n.brain.best.demo))
-                for n in host.robots
-                if n.brain.best is not None and n.truth is not None
-            },
-            queries_to_goal=_queries_to_goal(rows),
-            reassigned=sum(n.n_reassigned for n in host.robots),
-            rejected=sum(sum(n.rejections.values()) for n in host.robots),
-            seconds=time.monotonic() - t0,
-            gossip=sum(n.n_gossip for n in host.robots),
-            deployed={
-                n.robot_id: (n.deployed_truth()[0], n.deployment.n_switches_)
-                for n in host.robots
-                if n.deployment is not None and n.deployment.started
-            },
-        )
+        shard_stores = [ArchiveStore(sh.dir / "archive.sqlite") for sh in others]
+        try:
+            for st in shard_stores:
+                rows += st.metrics()
+            rows.sort(key=lambda r: (str(r["robot"]), int(r["query"])))
+            write_metrics(out / "metrics.csv", rows)
+            if config.safe_deploy is not None:
+                write_deploy_decisions(
+                    out / "deploy_decisions.csv",
+                    store,
+                    [n.robot_id for n in host.robots],
+                    *((st, sh.ids) for sh, st in zip(others, shard_stores, strict=True)),
+                )
+            switches = {
+                rid: len(st.deployments(rid))
+                for sh, st in zip(others, shard_stores, strict=True)
+                for rid in sh.ids
+            }
+        finally:
+            for st in shard_stores:
+                st.close()
+        return _summary(out, endpoint, host, rows, switches, others_done, time.monotonic() - t0)
     finally:
+        for sh in others:
+            sh.stop()
         if host is not None:
             host.stop()
         if pool is not None:

@@ -468,3 +468,80 @@ def test_cli_run_with_safe_deployments_over_zenoh_records_and_resumes_them(tmp_p
         main(["run", "arena", "--deploy-params", "episodes=50", "--out", str(tmp_path / "x")]) == 2
     )
     assert "--deploy-params needs --safe-deploy" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(120)
+def test_a_run_over_two_processes_covers_every_robot_and_each_learns_as_in_one(tmp_path):
+    config = RunConfig(teachers=["oracle"], **TINY)
+    assert run_swarm(config, tmp_path / "one", progress=None).done
+    lines: list[str] = []
+    two = run_swarm(config, tmp_path / "two", progress=lines.append, processes=2)
+    assert two.done and two.answers == {"r0": 4, "r1": 4, "r2": 4}
+    assert sum(two.answers_per_teacher.values()) == 12
+    # r0 and r1 here, r2 in the other process's archive, none in both
+    with ArchiveStore(tmp_path / "two" / "archive.sqlite") as store:
+        assert [store.counts(r).get("answer", 0) for r in ("r0", "r1", "r2")] == [4, 4, 0]
+    with ArchiveStore(tmp_path / "two" / "shards" / "1" / "archive.sqlite") as store:
+        assert [store.counts(r).get("answer", 0) for r in ("r0", "r1", "r2")] == [0, 0, 4]
+    assert any("robots r2 in process" in line for line in lines)
+    assert "process 1 [r2 4q]" in lines[-1]
+    assert json.loads((tmp_path / "two" / "run.json").read_text())["processes"] == 2
+
+    def rows(d):
+        with open(d / "metrics.csv") as f:
+            return list(csv.DictReader(f))
+
+    got, want = rows(tmp_path / "two"), rows(tmp_path / "one")
+    assert sorted((r["robot"], int(r["query"])) for r in got) == [
+        (f"r{i}", q) for i in range(3) for q in range(1, 5)
+    ]
+    # a robot is the same robot in either process: its first pair and the oracle's verdict
+    # on it give the same best (later pairs depend on when gossip arrives)
+    first = {r["robot"]: r["true_utility"] for r in got if r["query"] == "1"}
+    assert first == {r["robot"]: r["true_utility"] for r in want if r["query"] == "1"}
+    assert two.true_utility["r2"] == float(
+        next(r for r in reversed(got) if r["robot"] == "r2")["true_utility"]
+    )
+
+
+@pytest.mark.timeout(180)
+def test_a_two_process_run_stopped_early_resumes_every_robot_to_its_budget(tmp_path, capsys):
+    from swarm.cli import main
+
+    d = tmp_path / "run"
+    argv = [
+        "run", "arena", "--teachers", "oracle", "--set", "horizon=30", "--robots", "3",
+        "--learner-params", "popsize=4,generations=1", "--deadline", "5", "--rerun", "none",
+        "--queries", "8", "--processes", "2", "--out", str(d),
+    ]  # fmt: skip
+    assert main([*argv, "--timeout", "1.5"]) == 1  # stopped before the budget
+    capsys.readouterr()
+    assert main(["run", "--resume", str(d), "--processes", "3", "--rerun", "none"]) == 0
+    err = capsys.readouterr().err
+    assert "ignored: --processes 3 (the run has 2" in err
+    with open(d / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted((r["robot"], int(r["query"])) for r in rows) == [
+        (f"r{i}", q) for i in range(3) for q in range(1, 9)
+    ]  # every robot to its budget, no answer counted twice
+    for path, robots in ((d, ("r0", "r1")), (d / "shards" / "1", ("r2",))):
+        with ArchiveStore(path / "archive.sqlite") as store:
+            for r in robots:
+                ids = [e.query_id for e in store.events(r) if e.kind == "answer"]
+                assert len(ids) == len(set(ids)) == 8
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--processes", "4"], "processes must be at most the run's 3 robots"),
+        (["--processes", "2", "--user", "u", "--password", "p"], "start them yourself"),
+    ],
+)
+def test_processes_that_cannot_be_are_refused_before_any_file(tmp_path, capsys, extra, message):
+    from swarm.cli import main
+
+    argv = ["run", "arena", "--robots", "3", "--out", str(tmp_path / "run"), *extra]
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
