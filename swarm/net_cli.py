@@ -223,6 +223,12 @@ def register(subparsers: Any) -> None:
     b.add_argument(
         "--timeout", type=positive_float, default=None, help="stop after [s] (default: when done)"
     )
+    b.add_argument(
+        "--until-stdin-closes",
+        action="store_true",
+        help="also stop when standard input reaches its end (`swarm run --processes` starts "
+        "its other robot processes so, on a pipe: they stop with it, even when it is killed)",
+    )
     _add_credentials(b)
     show_defaults(b, {**_ROBOTS_DEFAULTS, **_SHARD_DEFAULTS})
     b.set_defaults(handler=_cmd_robots, **dict.fromkeys(_SHARD_DEFAULTS))
@@ -645,6 +651,14 @@ def _cmd_robots(args: argparse.Namespace) -> int:
             flush=True,
         )
     stop = _stop_on_signals()
+    if args.until_stdin_closes:
+
+        def stop_at_eof() -> None:
+            with contextlib.suppress(OSError, ValueError):
+                sys.stdin.read()  # returns at the end of input: the parent closed or died
+            stop.set()
+
+        threading.Thread(target=stop_at_eof, name="stdin-eof", daemon=True).start()
     # the session first: a hub that cannot be reached leaves no run.json behind, which would
     # make the same command refuse the directory as another run's the next time
     bus = _open(args)

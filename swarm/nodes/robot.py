@@ -556,8 +556,9 @@ class RobotNode:
             check_count("deployment_entropy entries", x, 0) for x in deployment_entropy
         ]
         self.deploy_rows: list[tuple[str, int, int, np.ndarray]] = []
-        self.decision_rows: list[tuple[str, DeployRecord]] = []
         """certified switches not yet stored: ``(robot, n, query, theta)``"""
+        self.decision_rows: list[tuple[str, DeployRecord]] = []
+        """the gate's decisions not yet stored: ``(robot, record)``"""
         self._deployed_truth: tuple[float, float] | None = None
         self._row_head: dict[str, Any] = {
             "scenario": brain.scenario_name,

@@ -26,6 +26,7 @@ teacher, seed, robot, query, true_utility, estimated_utility, goal_met, teacher_
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -407,7 +408,9 @@ def shard_dir(out: str | Path, k: int) -> Path:
 
 class _Shard:
     """Another process hosting some of the run's robots: ``swarm robots --resume`` on its own
-    run directory under ``shards/`` (its archive, metrics and log), connected to the run's hub."""
+    run directory under ``shards/`` (its archive, metrics and ``log.txt``), connected to the
+    run's hub. Its standard input is a pipe from this process (``--until-stdin-closes``): it
+    stops when this process closes the pipe, or dies."""
 
     def __init__(self, out: Path, k: int, config: RunConfig, ids: list[str], endpoint: str):
         import subprocess
@@ -423,45 +426,65 @@ class _Shard:
             )
         plugins = [a for m in loaded_plugins() for a in ("--plugin", m)]
         cmd = [sys.executable, "-m", "swarm.cli", *plugins, "robots", "--connect", endpoint]
-        self._log = open(self.dir / "log.txt", "a")  # noqa: SIM115  (closed in stop)
-        self.proc = subprocess.Popen(
-            [*cmd, "--resume", str(self.dir)],
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-        )
+        self._log = open(self.dir / "log.txt", "a")  # noqa: SIM115  (closed in wait)
+        try:
+            self.proc = subprocess.Popen(
+                [*cmd, "--resume", str(self.dir), "--until-stdin-closes"],
+                stdin=subprocess.PIPE,
+                stdout=self._log,
+                stderr=subprocess.STDOUT,
+            )
+        except BaseException:
+            self._log.close()
+            raise
 
     def answers(self) -> dict[str, int]:
-        """Answers per robot in the shard's archive so far (read-only; {} before it exists)."""
+        """Answers per robot in the shard's archive so far (read-only; 0 before it exists)."""
         import sqlite3
 
+        out = dict.fromkeys(self.ids, 0)
         path = self.dir / "archive.sqlite"
         if not path.exists():
-            return {}
+            return out
         try:
             con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)
             try:
                 q = "SELECT robot, COUNT(*) FROM events WHERE kind = 'answer' GROUP BY robot"
-                return {str(r): int(n) for r, n in con.execute(q)}
+                out.update({str(r): int(n) for r, n in con.execute(q)})
             finally:
                 con.close()
         except sqlite3.Error:  # not yet created, or busy
-            return {}
+            pass
+        return out
 
-    def stop(self, grace_s: float = 15.0) -> int | None:
-        """Ask the process to stop (SIGTERM: it stores what it has and exits), kill it after
-        ``grace_s``; its exit code."""
+    def ask_to_stop(self) -> None:
+        """Close its standard input: it stores what it has and exits."""
+        if self.proc.stdin is not None and not self.proc.stdin.closed:
+            with contextlib.suppress(OSError):
+                self.proc.stdin.close()
+
+    def wait(self, deadline: float) -> int:
+        """Wait until ``deadline`` (``time.monotonic``) for it to exit, then kill it; its exit
+        code."""
         import subprocess
 
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._log.close()
-        return self.proc.returncode
+        self.ask_to_stop()
+        try:
+            self.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        if not self._log.closed:
+            self._log.close()
+        return int(self.proc.returncode)
+
+
+def _stop_shards(shards: Sequence[_Shard], grace_s: float = 15.0) -> dict[int, int]:
+    """Ask every shard to stop at once, then wait for all against one deadline; exit codes."""
+    for sh in shards:
+        sh.ask_to_stop()
+    deadline = time.monotonic() + grace_s
+    return {sh.k: sh.wait(deadline) for sh in shards}
 
 
 def _local(endpoint: str) -> str:
@@ -487,8 +510,9 @@ class RunSummary:
         true_utility: the hidden utility of each robot's best at the end.
         queries_to_goal: per robot, the first answer count at which its best met the goal (None:
             never).
-        reassigned: queries closed unanswered and asked again, over all robots.
-        rejected: rejected messages, over all robots.
+        reassigned: queries closed unanswered and asked again, over this process's robots
+            (with ``processes > 1`` the others' are in their status, `swarm status`).
+        rejected: rejected messages, over this process's robots (likewise).
         seconds: wall time of the loop [s].
         gossip: constraints the robots accepted from their neighbours, over all robots.
         deployed: with safe deployments, per robot ``(hidden utility of the deployed
@@ -525,11 +549,13 @@ def _summary(
     host: RobotHost,
     rows: Sequence[Mapping[str, Any]],
     switches: Mapping[str, int],
-    others_done: bool,
+    counts: Mapping[str, Mapping[str, int]],
+    queries: int,
     seconds: float,
 ) -> RunSummary:
     """The run's summary: this process's robots from their nodes, the other processes' from
-    the metrics rows of their archives (``switches``: their stored switches per robot)."""
+    their archives (``counts``: stored events per kind, ``switches``: stored switches, per
+    robot) and metrics rows; done when every robot has stored ``queries`` answers."""
     mine = {n.robot_id for n in host.robots}
     last: dict[str, Mapping[str, Any]] = {}
     per_teacher: dict[str, int] = {}
@@ -543,7 +569,7 @@ def _summary(
         last[rid] = row  # rows are in query order per robot
         per_teacher[str(row["teacher"])] = per_teacher.get(str(row["teacher"]), 0) + 1
     answers = {n.robot_id: n.n_answers for n in host.robots}
-    answers.update({rid: int(row["query"]) for rid, row in last.items()})
+    answers.update({rid: int(c.get("answer", 0)) for rid, c in counts.items()})
     true_utility = {
         n.robot_id: float(n.truth.utility(n.brain.best.demo))
         for n in host.robots
@@ -565,7 +591,7 @@ def _summary(
     return RunSummary(
         out=out,
         endpoint=endpoint,
-        done=host.done and others_done,
+        done=host.done and all(answers[rid] >= queries for rid in counts),
         answers=answers,
         answers_per_teacher=per_teacher,
         true_utility=true_utility,
@@ -573,7 +599,8 @@ def _summary(
         reassigned=sum(n.n_reassigned for n in host.robots),
         rejected=sum(sum(n.rejections.values()) for n in host.robots),
         seconds=seconds,
-        gossip=sum(n.n_gossip for n in host.robots),
+        gossip=sum(n.n_gossip for n in host.robots)
+        + sum(int(c.get("gossip", 0)) for c in counts.values()),
         deployed=deployed,
     )
 
@@ -658,6 +685,17 @@ def run_swarm(
         )
     shards = shard_ids(config.ids, processes)
     out = Path(out)
+    prior = out / "run.json"
+    if prior.is_file():  # a resume: the robots are in the archives of the processes it had
+        try:
+            recorded = json.loads(prior.read_text()).get("processes", 1)
+        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+            recorded = None
+        if recorded is not None and recorded != processes:
+            raise ValueError(
+                f"{str(out)!r} was run with processes={recorded}; its robots' archives are where "
+                f"those processes left them: resume it with processes={recorded}, got {processes}"
+            )
     out.mkdir(parents=True, exist_ok=True)
     (out / "run.json").write_text(
         json.dumps(
@@ -687,14 +725,15 @@ def run_swarm(
         client = open_client(
             endpoint, user=user, password=password, zenoh_config_file=zenoh_config_file
         )
+        # the other processes first: they take a while to start, and the hub is up
+        for k, ids in enumerate(shards[1:], 1):
+            others.append(_Shard(out, k, config, ids, _local(endpoint)))
         robots = build_robots(config, store, shards[0])
         host = RobotHost(client, config.swarm_id, robots, store, gossip=config.gossip).start()
         if config.teachers:
             pool = TeacherPool(
                 client, config.swarm_id, build_teachers(config), scenario=config.scenario
             ).start_thread()
-        for k, ids in enumerate(shards[1:], 1):
-            others.append(_Shard(out, k, config, ids, _local(endpoint)))
         if progress is not None:
             progress(f"swarm {config.swarm_id}: hub {endpoint}, run directory {out}")
             progress(
@@ -730,13 +769,20 @@ def run_swarm(
             if progress is not None and time.monotonic() - last >= progress_period_s:
                 last = time.monotonic()
                 progress(_progress_line(host, pool, others))
-        codes = {sh.k: sh.stop() for sh in others}  # each stores what it has before exiting
-        others_done = all(rc == 0 for rc in codes.values())
+        _stop_shards(others)  # each stores what it has before exiting
         if progress is not None:
             progress(_progress_line(host, pool, others))
         rows = store.metrics()
-        shard_stores = [ArchiveStore(sh.dir / "archive.sqlite") for sh in others]
+        shard_stores: list[ArchiveStore] = []
         try:
+            for sh in others:
+                shard_stores.append(ArchiveStore(sh.dir / "archive.sqlite"))
+            # what the other processes stored, whatever their exit codes say
+            counts = {
+                rid: st.counts(rid)
+                for sh, st in zip(others, shard_stores, strict=True)
+                for rid in sh.ids
+            }
             for st in shard_stores:
                 rows += st.metrics()
             rows.sort(key=lambda r: (str(r["robot"]), int(r["query"])))
@@ -756,10 +802,11 @@ def run_swarm(
         finally:
             for st in shard_stores:
                 st.close()
-        return _summary(out, endpoint, host, rows, switches, others_done, time.monotonic() - t0)
+        return _summary(
+            out, endpoint, host, rows, switches, counts, config.queries, time.monotonic() - t0
+        )
     finally:
-        for sh in others:
-            sh.stop()
+        _stop_shards(others)  # at once (none left running after an error either)
         if host is not None:
             host.stop()
         if pool is not None:

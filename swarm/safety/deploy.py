@@ -409,6 +409,7 @@ class SafeDeployment:
         self.controller_ = Controller(base.n_inputs, hidden=base.hidden, sigma=wheels)
         self.deployed_ = arr.copy()
         self.n_switches_ = 0
+        self._switch_queries: list[int] = []  # the answers after which restored switches came
         self.n_decisions_ = 0
         self.records_ = []
         self.last_ = None
@@ -520,6 +521,7 @@ class SafeDeployment:
             return
         numbers = [n for n, _, _ in switches]
         n, _query, theta = switches[-1]
+        self._switch_queries = [int(q) for _, q, _ in switches]
         arr = np.asarray(theta, dtype=np.float64)
         finite = bool(np.all(np.isfinite(arr)))
         if arr.shape != self.deployed_.shape or not finite:
@@ -541,7 +543,9 @@ class SafeDeployment:
         Raises:
             ValueError: not started, a record without a `DeployRecord` field, queries not
                 increasing, a deployed record not considered, or a number of deployed records
-                other than ``n_switches_`` (the switches and decisions are stored together).
+                other than that of the switches restored since the first record's answer (the
+                switches and decisions are stored together; an archive from before the
+                decisions were stored has older switches without decisions).
         """
         if not self.started:
             raise ValueError("SafeDeployment is not started: call start(problem, theta, rng)")
@@ -565,10 +569,15 @@ class SafeDeployment:
                 f"stored deploy decisions {odd[:10]} deployed without being considered"
             )
         switched = sum(r.deployed for r in restored)
-        if switched != self.n_switches_:
+        # an archive written before decisions were stored has older switches without any:
+        # only those made since the first stored decision must be recorded
+        since = sum(q >= restored[0].query for q in self._switch_queries)
+        if switched != since:
+            older = self.n_switches_ - since
             raise ValueError(
-                f"the stored deploy decisions record {switched} switches, the stored "
-                f"deployments {self.n_switches_}"
+                f"the stored deploy decisions (from answer {restored[0].query} on) record "
+                f"{switched} switches, the stored deployments {since} since then"
+                + (f" ({older} older ones without decisions)" if older else "")
             )
         self.records_ = restored
         self.n_decisions_ = sum(r.considered for r in restored)

@@ -228,6 +228,38 @@ def test_a_safely_deploying_robot_killed_and_resumed_keeps_its_decisions(procs, 
         assert len(f.readlines()) == 1 + len(final)
 
 
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, exited but not yet reaped, does not)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in status
+
+
+@pytest.mark.timeout(90)
+def test_the_other_robot_processes_of_a_killed_run_stop_with_it(procs, tmp_path):
+    run = procs.start(
+        "run", "arena", "--robots", "2", "--processes", "2", "--teachers", "oracle",
+        "--queries", "500", "--rerun", "none", "--out", str(tmp_path / "run"), *LEARN,
+        wait_for="swarm s0: hub",
+    )  # fmt: skip
+    pid = None
+    for _ in range(5):
+        line = run.stdout.readline()
+        if " in process " in line:
+            pid = int(line.split(" in process ")[1].split()[0])
+            break
+    assert pid is not None and _running(pid)
+    log = tmp_path / "run" / "shards" / "1" / "log.txt"
+    assert wait_until(lambda: log.exists() and "up" in log.read_text(), 40)
+    run.kill()  # SIGKILL: no chance to stop its children
+    run.wait()
+    # its robot process sees its standard input end, stores what it has and exits
+    assert wait_until(lambda: not _running(pid), 30)
+    assert "robots stopped" in log.read_text()
+
+
 @pytest.mark.timeout(60)
 def test_the_hub_restarted_on_its_port_and_the_run_continues(procs, tmp_path):
     ep = free_endpoint()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -312,3 +313,36 @@ def test_sizes_and_fractions_are_refused_with_their_own_names_before_any_rollout
     assert config.safe_deploy == {"episodes": 100, "sigma": 1.0}
     assert type(config.safe_deploy["episodes"]) is int
     assert RunConfig(**json.loads(json.dumps(config.to_json()))) == config
+
+
+def test_an_archive_with_switches_from_before_its_decisions_resumes_again_and_again(linear_maze):
+    from swarm.safety.deploy import DeployRecord
+
+    problem, _, u = linear_maze
+
+    def rec(q, deployed=False):
+        return asdict(DeployRecord(q, True, deployed, 0.5, 0.1, 0.0, 30.0, "r", "target"))
+
+    # switches after answers 2 and 4 from before decisions were stored, then answers 6-8 with
+    # their decisions, one of them the switch after answer 7
+    switches = [(1, 2, u), (2, 4, 2 * u), (3, 7, 3 * u)]
+    records = [rec(6), rec(7, deployed=True), rec(8)]
+    dep = SafeDeployment(episodes=40).start(
+        problem, np.zeros(problem.dim), np.random.default_rng(0)
+    )
+    dep.restore_switches(switches)
+    dep.restore_records(records)
+    assert dep.n_switches_ == 3 and dep.n_decisions_ == 3
+    np.testing.assert_array_equal(dep.deployed_, 3 * u)
+    # a decision log that misses a switch made since its first answer is refused, naming both
+    again = SafeDeployment(episodes=40).start(
+        problem, np.zeros(problem.dim), np.random.default_rng(0)
+    )
+    again.restore_switches(switches)
+    with pytest.raises(
+        ValueError,
+        match=r"from answer 6 on\) record 0 switches, the stored deployments 1 since then "
+        r"\(2 older ones without decisions\)",
+    ):
+        again.restore_records([rec(6), rec(7), rec(8)])
+    assert again.n_decisions_ == 0 and again.records_ == []  # nothing of a refused log is kept

@@ -506,29 +506,54 @@ def test_a_run_over_two_processes_covers_every_robot_and_each_learns_as_in_one(t
 
 @pytest.mark.timeout(180)
 def test_a_two_process_run_stopped_early_resumes_every_robot_to_its_budget(tmp_path, capsys):
+    import threading
+
     from swarm.cli import main
+    from swarm.nodes.run import shard_dir
 
     d = tmp_path / "run"
-    argv = [
-        "run", "arena", "--teachers", "oracle", "--set", "horizon=30", "--robots", "3",
-        "--learner-params", "popsize=4,generations=1", "--deadline", "5", "--rerun", "none",
-        "--queries", "8", "--processes", "2", "--out", str(d),
-    ]  # fmt: skip
-    assert main([*argv, "--timeout", "1.5"]) == 1  # stopped before the budget
-    capsys.readouterr()
-    assert main(["run", "--resume", str(d), "--processes", "3", "--rerun", "none"]) == 0
-    err = capsys.readouterr().err
-    assert "ignored: --processes 3 (the run has 2" in err
+    config = RunConfig(teachers=["oracle"], **{**TINY, "queries": 8})
+
+    def answers() -> dict[str, list[str]]:
+        out = {}
+        for path, robots in ((d, ("r0", "r1")), (shard_dir(d, 1), ("r2",))):
+            with ArchiveStore(path / "archive.sqlite") as store:
+                for r in robots:
+                    out[r] = [e.query_id for e in store.events(r) if e.kind == "answer"]
+        return out
+
+    # stopped once both processes have stored an answer, long before the budget
+    stop = threading.Event()
+
+    def watch(host, report) -> None:
+        if (shard_dir(d, 1) / "archive.sqlite").exists() and all(
+            n.n_answers >= 1 for n in host.robots
+        ):
+            with ArchiveStore(shard_dir(d, 1) / "archive.sqlite") as store:
+                if store.counts("r2")["answer"] >= 1:
+                    stop.set()
+
+    first = run_swarm(config, d, progress=None, processes=2, stop=stop, on_step=watch)
+    assert stop.is_set() and not first.done
+    before = answers()
+    assert before["r2"] and min(map(len, before.values())) < 8, before  # the shard had begun
+    assert first.answers == {r: len(v) for r, v in before.items()}
+    # resumed (by the command line, which keeps the recorded processes) to the budget
+    argv = ["run", "--resume", str(d), "--processes", "3", "--rerun", "none"]
+    assert main(argv) == 0
+    assert "ignored: --processes 3 (the run has 2" in capsys.readouterr().err
+    after = answers()
+    for r in ("r0", "r1", "r2"):
+        assert after[r][: len(before[r])] == before[r]  # every stored answer kept, in order
+        assert len(after[r]) == len(set(after[r])) == 8  # none twice: exactly the budget
     with open(d / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert sorted((r["robot"], int(r["query"])) for r in rows) == [
         (f"r{i}", q) for i in range(3) for q in range(1, 9)
-    ]  # every robot to its budget, no answer counted twice
-    for path, robots in ((d, ("r0", "r1")), (d / "shards" / "1", ("r2",))):
-        with ArchiveStore(path / "archive.sqlite") as store:
-            for r in robots:
-                ids = [e.query_id for e in store.events(r) if e.kind == "answer"]
-                assert len(ids) == len(set(ids)) == 8
+    ]
+    # the library refuses a resume with another number of processes
+    with pytest.raises(ValueError, match="was run with processes=2; .* got 1"):
+        run_swarm(config, d, progress=None)
 
 
 @pytest.mark.parametrize(
