@@ -612,7 +612,13 @@ def _cmd_router(args: argparse.Namespace) -> int:
 
 def _cmd_robots(args: argparse.Namespace) -> int:
     from swarm.nodes.robot import RobotHost
-    from swarm.nodes.run import build_robots, load_config, write_deploy_decisions, write_metrics
+    from swarm.nodes.run import (
+        RunDirLock,
+        build_robots,
+        load_config,
+        write_deploy_decisions,
+        write_metrics,
+    )
     from swarm.nodes.store import ArchiveStore
 
     _need_endpoint(args)
@@ -664,7 +670,9 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     bus = _open(args)
     store = None
     host = None
+    lock = RunDirLock(out)
     try:
+        lock.__enter__()  # one process per run directory
         if record is not None:
             out.mkdir(parents=True, exist_ok=True)
             (out / "run.json").write_text(json.dumps(record, indent=2))
@@ -691,6 +699,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         bus.close()
         if store is not None:
             store.close()
+        lock.__exit__()
 
 
 # ---------------------------------------------------------------------- status

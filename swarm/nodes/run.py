@@ -22,6 +22,8 @@ teacher, seed, robot, query, true_utility, estimated_utility, goal_met, teacher_
 ``deployed_true_utility`` with safe deployments (``safe_deploy``), and a
 ``competence:<teacher>`` column per teacher); with safe deployments also
 ``deploy_decisions.csv`` (the gate's outcome after each answer, `write_deploy_decisions`).
+With ``processes > 1`` the other processes' run directories are ``shards/<k>``. ``.lock`` is
+held by the process running the directory (`RunDirLock`): a second one is refused.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import csv
 import hashlib
 import json
 import math
+import os
 import re
 import socket
 import threading
@@ -61,6 +64,7 @@ if TYPE_CHECKING:
 __all__ = [
     "METRICS_COLUMNS",
     "RunConfig",
+    "RunDirLock",
     "RunSummary",
     "build_robots",
     "build_teachers",
@@ -378,6 +382,49 @@ def write_deploy_decisions(
     return n
 
 
+class RunDirLock:
+    """An exclusive lock on a run directory (``<dir>/.lock``, held by one process at a time),
+    so that two processes never host the same robots on one archive (e.g. a run resumed while
+    it still runs). POSIX ``flock``; elsewhere nothing is locked. A context manager.
+
+    Raises (on enter):
+        ValueError: another process holds the lock; the message names its pid.
+    """
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.path = Path(run_dir) / ".lock"
+        self._f: Any = None
+
+    def __enter__(self) -> RunDirLock:
+        try:
+            import fcntl
+        except ImportError:  # not POSIX
+            return self
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        f = open(self.path, "a+")  # noqa: SIM115  (closed in __exit__)
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            holder = f.read().strip() or "?"
+            f.close()
+            raise ValueError(
+                f"{str(self.path.parent)!r} is in use by another process (pid {holder}): one "
+                "process per run directory (wait for it, or stop it, before resuming)"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        self._f = f
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._f is not None:
+            self._f.close()  # releases the lock
+            self._f = None
+
+
 def shard_ids(ids: Sequence[str], processes: int) -> list[list[str]]:
     """``ids`` cut into ``processes`` contiguous runs as even as can be (the first ones one
     longer): ``r0 r1 | r2 r3 | r4`` for 5 robots in 3 processes."""
@@ -672,8 +719,6 @@ def run_swarm(
         The summary; ``metrics.csv`` and ``run.json`` are written in ``out`` even when the run
         stops early.
     """
-    from protocol.config import session_config
-    from protocol.zenoh_bus import ZenohBus
 
     if listen is not None and connect is not None:
         raise ValueError("give either listen (host the hub) or connect (join a hub), not both")
@@ -685,6 +730,46 @@ def run_swarm(
         )
     shards = shard_ids(config.ids, processes)
     out = Path(out)
+    with RunDirLock(out):
+        return _run_swarm_locked(
+            config,
+            out,
+            processes,
+            shards,
+            listen=listen,
+            connect=connect,
+            user=user,
+            password=password,
+            zenoh_config_file=zenoh_config_file,
+            progress=progress,
+            progress_period_s=progress_period_s,
+            timeout_s=timeout_s,
+            stop=stop,
+            on_step=on_step,
+        )
+
+
+def _run_swarm_locked(
+    config: RunConfig,
+    out: Path,
+    processes: int,
+    shards: list[list[str]],
+    *,
+    listen: str | None,
+    connect: str | None,
+    user: str | None,
+    password: str | None,
+    zenoh_config_file: str | Path | None,
+    progress: Callable[[str], Any] | None,
+    progress_period_s: float,
+    timeout_s: float | None,
+    stop: threading.Event | None,
+    on_step: Callable[[RobotHost, StepReport], Any] | None,
+) -> RunSummary:
+    """`run_swarm` holding the run directory's lock."""
+    from protocol.config import session_config
+    from protocol.zenoh_bus import ZenohBus
+
     prior = out / "run.json"
     if prior.is_file():  # a resume: the robots are in the archives of the processes it had
         try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -570,3 +571,22 @@ def test_processes_that_cannot_be_are_refused_before_any_file(tmp_path, capsys, 
     assert main(argv) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.timeout(60)
+def test_a_run_directory_in_use_by_another_process_is_refused(tmp_path, capsys):
+    import os
+
+    from swarm.cli import main
+    from swarm.nodes.run import RunDirLock
+
+    config = RunConfig(teachers=["oracle"], **{**TINY, "queries": 1})
+    assert run_swarm(config, tmp_path / "run", progress=None).done
+    held = f"is in use by another process (pid {os.getpid()})"
+    with RunDirLock(tmp_path / "run"):  # as a run still running would hold it
+        with pytest.raises(ValueError, match=re.escape(held)):
+            run_swarm(config, tmp_path / "run", progress=None)
+        assert main(["run", "--resume", str(tmp_path / "run"), "--rerun", "none"]) == 2
+        assert held in capsys.readouterr().err
+    # released with the process's hold: the resume goes ahead
+    assert run_swarm(config, tmp_path / "run", progress=None).done
