@@ -464,6 +464,7 @@ class _Shard:
         import sys
 
         self.k, self.ids, self.dir = k, ids, shard_dir(out, k)
+        self._seen: dict[str, int] = {}  # the last metrics row `new_metrics` gave, per robot
         self.dir.mkdir(parents=True, exist_ok=True)
         record = self.dir / "run.json"
         if not record.exists():  # a resumed run's shards keep theirs
@@ -502,6 +503,30 @@ class _Shard:
                 con.close()
         except sqlite3.Error:  # not yet created, or busy
             pass
+        return out
+
+    def new_metrics(self) -> list[dict[str, Any]]:
+        """The metrics rows the shard stored since the last call (read-only; in query order
+        per robot; [] while its archive is not there or busy)."""
+        import sqlite3
+
+        path = self.dir / "archive.sqlite"
+        if not path.exists():
+            return []
+        seen = self._seen
+        try:
+            con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)
+            try:
+                q = "SELECT robot, query, row FROM metrics ORDER BY robot, query"
+                fresh = [(r, n, row) for r, n, row in con.execute(q) if n > seen.get(r, 0)]
+            finally:
+                con.close()
+        except sqlite3.Error:
+            return []
+        out = []
+        for robot, n, row in fresh:
+            seen[robot] = max(seen.get(robot, 0), int(n))
+            out.append(json.loads(row))
         return out
 
     def ask_to_stop(self) -> None:
@@ -711,9 +736,11 @@ def run_swarm(
         processes: robot processes (1 to one per robot): this one hosts the first of
             `shard_ids`' runs of robots, and each other run is a ``swarm robots`` process on
             ``out/shards/<k>`` (its own archive and ``log.txt``), connected to the hub;
-            ``metrics.csv`` and the summary cover every robot, the Rerun observer and the
-            progress line's utilities this process's robots. Not with credentials (each process
-            would need a user of its own).
+            ``metrics.csv`` and the summary cover every robot, ``on_step``'s reports carry
+            the other processes' metrics rows too (read from their archives about every 0.5
+            s: the Rerun observer's learning curves cover every robot, its arena view this
+            process's); the progress line's utilities are this process's robots'. Not with
+            credentials (each process would need a user of its own).
 
     Returns:
         The summary; ``metrics.csv`` and ``run.json`` are written in ``out`` even when the run
@@ -847,14 +874,24 @@ def _run_swarm_locked(
                         )
             return not host.done or any(sh.proc.poll() is None for sh in others)
 
+        polled = time.monotonic()
         while running() and time.monotonic() < end and not (stop is not None and stop.is_set()):
             report = host.step(0.02)
+            if others and on_step is not None and time.monotonic() - polled >= 0.5:
+                polled = time.monotonic()  # the other processes' new rows, for the observer
+                for sh in others:
+                    report.metrics.extend(sh.new_metrics())
             if on_step is not None:
                 on_step(host, report)
             if progress is not None and time.monotonic() - last >= progress_period_s:
                 last = time.monotonic()
                 progress(_progress_line(host, pool, others))
         _stop_shards(others)  # each stores what it has before exiting
+        if others and on_step is not None:  # their last rows, stored after the last poll
+            last_rows = StepReport()
+            for sh in others:
+                last_rows.metrics.extend(sh.new_metrics())
+            on_step(host, last_rows)
         if progress is not None:
             progress(_progress_line(host, pool, others))
         rows = store.metrics()

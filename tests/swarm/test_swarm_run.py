@@ -476,7 +476,14 @@ def test_a_run_over_two_processes_covers_every_robot_and_each_learns_as_in_one(t
     config = RunConfig(teachers=["oracle"], **TINY)
     assert run_swarm(config, tmp_path / "one", progress=None).done
     lines: list[str] = []
-    two = run_swarm(config, tmp_path / "two", progress=lines.append, processes=2)
+    observed: list[tuple[str, int]] = []  # what an observer (the Rerun one) is shown
+    two = run_swarm(
+        config,
+        tmp_path / "two",
+        progress=lines.append,
+        processes=2,
+        on_step=lambda host, rep: observed.extend((r["robot"], r["query"]) for r in rep.metrics),
+    )
     assert two.done and two.answers == {"r0": 4, "r1": 4, "r2": 4}
     assert sum(two.answers_per_teacher.values()) == 12
     # r0 and r1 here, r2 in the other process's archive, none in both
@@ -493,6 +500,8 @@ def test_a_run_over_two_processes_covers_every_robot_and_each_learns_as_in_one(t
             return list(csv.DictReader(f))
 
     got, want = rows(tmp_path / "two"), rows(tmp_path / "one")
+    # every robot's rows reach the observer once, the other process's too
+    assert sorted(observed) == [(f"r{i}", q) for i in range(3) for q in range(1, 5)]
     assert sorted((r["robot"], int(r["query"])) for r in got) == [
         (f"r{i}", q) for i in range(3) for q in range(1, 5)
     ]
