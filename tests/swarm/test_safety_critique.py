@@ -43,7 +43,8 @@ def _p_good(q: np.ndarray, s: int, a: int, alpha: float) -> float:
     return math.exp(alpha * q[s, a]) / sum(math.exp(alpha * v) for v in q[s])
 
 
-def test_likelihood_equals_brute_force_enumeration_of_every_labelling():
+@pytest.mark.parametrize("eps", [0.0, 0.1, 0.35])
+def test_likelihood_equals_brute_force_enumeration_of_every_labelling(eps):
     q, alpha = Q_CORRIDOR, 2.0
     pairs = [(s, a) for s in range(2) for a in range(4)]
     total = 0.0
@@ -52,31 +53,7 @@ def test_likelihood_equals_brute_force_enumeration_of_every_labelling():
         bad = np.array([p for p, y in zip(pairs, labels, strict=True) if not y], dtype=int)
         brute = 1.0
         for (s, a), y in zip(pairs, labels, strict=True):
-            pg = _p_good(q, s, a, alpha)
-            brute *= pg if y else 1.0 - pg
-        got = critique_log_likelihood(q, good.reshape(-1, 2), bad.reshape(-1, 2), alpha)
-        assert got == pytest.approx(math.log(brute), rel=1e-12, abs=1e-12)
-        total += math.exp(got)
-    # a distribution over the 2^8 labellings of every pair
-    assert total == pytest.approx(1.0, rel=1e-12)
-    # the seed's formula by hand: good (0, right), bad (0, up) and (1, left)
-    z0, z1 = math.e**2 + 3 * math.e, 3 * math.e**4 + math.e**3
-    expected = math.log(math.e**2 / z0) + math.log(1 - math.e / z0) + math.log(1 - math.e**3 / z1)
-    got = critique_log_likelihood(q, np.array([[0, 3]]), np.array([[0, 0], [1, 2]]), alpha)
-    assert got == pytest.approx(expected, rel=1e-12)
-    assert critique_log_likelihood(q, None, np.zeros((0, 2), dtype=int), alpha) == 0.0
-
-
-@pytest.mark.parametrize("eps", [0.1, 0.35])
-def test_noisy_label_likelihood_equals_brute_force_and_bounds_a_contradiction(eps):
-    q, alpha = Q_CORRIDOR, 2.0
-    pairs = [(s, a) for s in range(2) for a in range(4)]
-    total = 0.0
-    for labels in itertools.product((True, False), repeat=len(pairs)):
-        good = np.array([p for p, y in zip(pairs, labels, strict=True) if y], dtype=int)
-        bad = np.array([p for p, y in zip(pairs, labels, strict=True) if not y], dtype=int)
-        brute = 1.0
-        for (s, a), y in zip(pairs, labels, strict=True):
+            # a critic who flips a label with probability eps (eps = 0: the seed's model)
             pg = (1 - eps) * _p_good(q, s, a, alpha) + eps * (1 - _p_good(q, s, a, alpha))
             brute *= pg if y else 1.0 - pg
         got = critique_log_likelihood(
@@ -84,16 +61,27 @@ def test_noisy_label_likelihood_equals_brute_force_and_bounds_a_contradiction(ep
         )
         assert got == pytest.approx(math.log(brute), rel=1e-12, abs=1e-12)
         total += math.exp(got)
+    # a distribution over the 2^8 labellings of every pair
     assert total == pytest.approx(1.0, rel=1e-12)
-    # eps = 0 is the seed's model, exactly
-    lg0, lb0 = critique_label_log_probs(q, np.array([[0, 3], [1, 2]]), alpha)
-    lg, lb = critique_label_log_probs(q, np.array([[0, 3], [1, 2]]), alpha, label_noise=0.0)
-    assert np.array_equal(lg, lg0) and np.array_equal(lb, lb0)
-    # with a huge alpha a "bad" label on the one optimal action costs log(eps + ...), not
-    # -alpha / 2: a flipped label cannot outweigh everything else
-    got = critique_log_likelihood(q, None, np.array([[0, 3]]), 1e4, label_noise=eps)
-    assert got == pytest.approx(math.log(eps), rel=1e-12)
-    assert critique_log_likelihood(q, None, np.array([[0, 3]]), 1e4) < -4000
+    if eps == 0.0:
+        # the seed's formula by hand: good (0, right), bad (0, up) and (1, left)
+        z0, z1 = math.e**2 + 3 * math.e, 3 * math.e**4 + math.e**3
+        expected = (
+            math.log(math.e**2 / z0) + math.log(1 - math.e / z0) + math.log(1 - math.e**3 / z1)
+        )
+        got = critique_log_likelihood(q, np.array([[0, 3]]), np.array([[0, 0], [1, 2]]), alpha)
+        assert got == pytest.approx(expected, rel=1e-12)
+        assert critique_log_likelihood(q, None, np.zeros((0, 2), dtype=int), alpha) == 0.0
+        # label_noise=0 is the default, exactly
+        lg0, lb0 = critique_label_log_probs(q, np.array([[0, 3], [1, 2]]), alpha)
+        lg, lb = critique_label_log_probs(q, np.array([[0, 3], [1, 2]]), alpha, label_noise=0.0)
+        assert np.array_equal(lg, lg0) and np.array_equal(lb, lb0)
+    else:
+        # with a huge alpha a "bad" label on the one optimal action costs log(eps + ...), not
+        # -alpha / 2: a flipped label cannot outweigh everything else
+        got = critique_log_likelihood(q, None, np.array([[0, 3]]), 1e4, label_noise=eps)
+        assert got == pytest.approx(math.log(eps), rel=1e-12)
+        assert critique_log_likelihood(q, None, np.array([[0, 3]]), 1e4) < -4000
 
 
 def test_likelihood_is_finite_and_exact_for_a_huge_alpha():
