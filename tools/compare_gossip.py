@@ -6,7 +6,9 @@ share their gossip, so the seed, not the robot, is the independent unit: for eac
 ran, the mean of its robots' queries to the goal (a robot never at the goal counts as the budget
 + 1, as the bench records it). Prints, per arm, the median and mean of those per-seed means, the
 robots never at the goal and the answers per teacher; then how many seeds the second arm did
-better and worse on, with the exact Wilcoxon signed-rank p and the two-sided sign-test p.
+better and worse on, with the Wilcoxon signed-rank p (exact: every sign pattern of the ranked
+differences, ties given mid-ranks, up to :data:`MAX_EXACT` differences; scipy's approximation
+beyond) and the two-sided sign-test p.
 
     python tools/compare_gossip.py BASE.json [BASE2.json ...] --against OTHER.json [...]
 """
@@ -20,11 +22,33 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from scipy.stats import binomtest, wilcoxon
+import numpy as np
+from scipy.stats import binomtest, rankdata, wilcoxon
 
-__all__ = ["compare", "load_arm", "main"]
+__all__ = ["MAX_EXACT", "compare", "load_arm", "main", "signed_rank_p"]
 
 ARMS = ("with_gossip", "without_gossip")
+MAX_EXACT = 22
+"""Most nonzero differences whose 2^n sign patterns `signed_rank_p` enumerates."""
+
+
+def signed_rank_p(diffs: list[float]) -> float:
+    """Two-sided p of the Wilcoxon signed-rank test of the nonzero ``diffs``: the share of the
+    ``2^n`` sign patterns of their mid-ranked absolute values whose ``W+`` lies at least as far
+    from ``n(n + 1)/4`` as the observed one (exact with ties; scipy's normal approximation
+    above :data:`MAX_EXACT`)."""
+    d = np.asarray([x for x in diffs if x != 0], dtype=float)
+    n = d.size
+    if n == 0:
+        return 1.0
+    if n > MAX_EXACT:
+        return float(wilcoxon(d).pvalue)
+    ranks = rankdata(np.abs(d))  # mid-ranks for ties
+    w = float(ranks[d > 0].sum())
+    mu = n * (n + 1) / 4
+    signs = (np.arange(2**n)[:, None] >> np.arange(n)[None, :]) & 1  # every sign pattern
+    stats = signs @ ranks
+    return float(np.mean(np.abs(stats - mu) >= abs(w - mu) - 1e-9))
 
 
 def load_arm(paths: list[str | Path], arm: str = "with_gossip") -> dict[str, Any]:
@@ -38,33 +62,63 @@ def load_arm(paths: list[str | Path], arm: str = "with_gossip") -> dict[str, Any
     if arm not in ARMS:
         raise ValueError(f"arm must be one of {ARMS}, got {arm!r}")
     per_seed: dict[int, float] = {}
-    never, answers = 0, Counter[str]()
+    never: dict[int, int] = {}
+    answers: dict[int, dict[str, int]] = {}
     shape: tuple[Any, ...] | None = None
     for p in map(Path, paths):
         try:
             d = json.loads(p.read_text())
         except (OSError, json.JSONDecodeError) as err:
             raise ValueError(f"{p}: expected a gossip bench output (JSON), got: {err}") from None
-        if not isinstance(d, dict) or d.get("measurement") != "gossip" or arm not in d:
-            raise ValueError(f"{p}: expected a gossip bench output with {arm!r}")
-        here = (d["robots"], d["queries"])
-        if shape is not None and here != shape:
+        try:
+            if d["measurement"] != "gossip":
+                raise KeyError("measurement")
+            n, budget, seeds = int(d["robots"]), int(d["queries"]), list(d["seeds"])
+            q, per_teacher = d[arm]["queries_to_goal"], d[arm]["answers_per_teacher_per_seed"]
+        except (KeyError, TypeError, ValueError) as err:
             raise ValueError(
-                f"{p}: {here[0]} robots x {here[1]} queries, the other files {shape[0]} x {shape[1]}"
+                f"{p}: expected a gossip bench output with {arm!r}, lacking {err}"
+            ) from None
+        if len(q) != n * len(seeds) or len(per_teacher) != len(seeds):
+            raise ValueError(
+                f"{p}: expected {n} robots x {len(seeds)} seeds = {n * len(seeds)} queries to "
+                f"goal and {len(seeds)} per-seed answer counts, got {len(q)} and {len(per_teacher)}"
             )
-        shape = here
-        q, n = d[arm]["queries_to_goal"], d["robots"]
-        for i, seed in enumerate(d["seeds"]):
+        if shape is not None and (n, budget) != shape:
+            raise ValueError(
+                f"{p}: {n} robots x {budget} queries, the other files {shape[0]} x {shape[1]}"
+            )
+        shape = (n, budget)
+        for i, seed in enumerate(seeds):
             if seed in per_seed:
                 raise ValueError(f"seed {seed} is in two files ({p} among them)")
-            per_seed[seed] = statistics.fmean(q[i * n : (i + 1) * n])
-        never += int(d[arm]["robots_never_reaching_goal"])
-        answers.update(d[arm]["answers_per_teacher"])
-    return {"per_seed": per_seed, "never": never, "answers": dict(sorted(answers.items()))}
+            runs = q[i * n : (i + 1) * n]
+            per_seed[seed] = statistics.fmean(runs)
+            never[seed] = sum(v > budget for v in runs)  # never out: recorded as budget + 1
+            answers[seed] = dict(per_teacher[i])
+    assert shape is not None  # argparse gives at least one path
+    return {
+        "per_seed": per_seed,
+        "never": never,
+        "answers": answers,
+        "robots": shape[0],
+        "queries": shape[1],
+    }
 
 
 def compare(base: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
-    """``other`` against ``base`` on the seeds both ran (lower queries to goal: better)."""
+    """``other`` against ``base`` on the seeds both ran (lower queries to goal: better); the
+    robots never out and the answers per teacher are those of these seeds.
+
+    Raises:
+        ValueError: fewer than 2 shared seeds, or arms of other robot counts or budgets (their
+            "never out" values differ).
+    """
+    if (base["robots"], base["queries"]) != (other["robots"], other["queries"]):
+        raise ValueError(
+            f"the arms must have the same robots and budget, got {base['robots']} x "
+            f"{base['queries']} and {other['robots']} x {other['queries']}"
+        )
     seeds = sorted(set(base["per_seed"]) & set(other["per_seed"]))
     if len(seeds) < 2:
         raise ValueError(f"the arms share {len(seeds)} seeds; a comparison needs >= 2")
@@ -73,6 +127,13 @@ def compare(base: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
     better = sum(y < x for x, y in zip(a, b, strict=True))
     worse = sum(y > x for x, y in zip(a, b, strict=True))
     diffs = [y - x for x, y in zip(a, b, strict=True) if y != x]
+
+    def pooled(arm: dict[str, Any]) -> dict[str, int]:
+        total: Counter[str] = Counter()
+        for s in seeds:
+            total.update(arm["answers"][s])
+        return dict(sorted(total.items()))
+
     return {
         "seeds": seeds,
         "median_base": statistics.median(a),
@@ -82,8 +143,12 @@ def compare(base: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
         "better": better,
         "worse": worse,
         "equal": len(seeds) - better - worse,
-        "wilcoxon_p": float(wilcoxon(diffs).pvalue) if diffs else 1.0,
+        "wilcoxon_p": signed_rank_p(diffs),
         "sign_p": float(binomtest(better, better + worse).pvalue) if better + worse else 1.0,
+        "never_base": sum(base["never"][s] for s in seeds),
+        "never_other": sum(other["never"][s] for s in seeds),
+        "answers_base": pooled(base),
+        "answers_other": pooled(other),
     }
 
 
@@ -96,8 +161,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     a = p.parse_args(argv)
     base, other = load_arm(a.base, a.arm), load_arm(a.against, a.arm)
     res = compare(base, other)
-    res["never_base"], res["never_other"] = base["never"], other["never"]
-    res["answers_base"], res["answers_other"] = base["answers"], other["answers"]
     if a.json:
         print(json.dumps(res))
         return res
