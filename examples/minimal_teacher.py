@@ -169,13 +169,13 @@ def main(argv: list[str] | None = None) -> int:
     if not (IDENT.fullmatch(a.id) and IDENT.fullmatch(a.swarm_id)):
         p.error("--id and --swarm-id must match [A-Za-z0-9_-]{1,64}")
     conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    if a.user is not None:
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(a.user))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(a.password or ""))
     try:  # Zenoh checks the endpoint's form here (e.g. 127.0.0.1:7447 lacks "tcp/")
-        conf.insert_json5("mode", '"client"')
         conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        if a.user is not None:
-            conf.insert_json5("transport/auth/usrpwd/user", json.dumps(a.user))
-            conf.insert_json5("transport/auth/usrpwd/password", json.dumps(a.password or ""))
     except zenoh.ZError as e:
         print(
             f"minimal_teacher: bad --connect {a.connect!r} (e.g. tcp/127.0.0.1:7447): {e}",

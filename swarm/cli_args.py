@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import os
 from collections.abc import Callable
 from dataclasses import field, fields
 from pathlib import Path
@@ -176,15 +178,18 @@ def check_out_dir(path: Path | str, flag: str = "--out") -> Path:
         if not out.is_dir():
             raise ValueError(f"{flag} must be a directory, got the file {str(out)!r}")
         return out
-    missing = [out]
+    missing = [Path(os.path.normpath(out.absolute()))]  # "a/b/.." is "a"
     while not missing[-1].parent.exists() and missing[-1].parent != missing[-1]:
         missing.append(missing[-1].parent)
     try:
-        out.mkdir(parents=True)
+        missing[0].mkdir(parents=True)
     except OSError as err:
+        reason = err.strerror or str(err)
+        for d in missing:  # whatever part of the chain was made, deepest first
+            with contextlib.suppress(OSError):
+                d.rmdir()
         raise ValueError(
-            f"{flag} must be a directory that can be created, got {str(out)!r} "
-            f"({err.strerror or err})"
+            f"{flag} must be a directory that can be created, got {str(out)!r} ({reason})"
         ) from None
     for d in missing:  # deepest first: each is empty once its child is gone
         d.rmdir()
@@ -194,6 +199,8 @@ def check_out_dir(path: Path | str, flag: str = "--out") -> Path:
 def counted(n: int, word: str, plural: str | None = None) -> str:
     """``"1 query"``, ``"2 queries"``: ``n`` and ``word``, in the plural unless ``n`` is 1
     (``plural`` default: ``word + "s"``, or ``"ies"`` for a word ending in a consonant + y)."""
+    if isinstance(n, bool):
+        raise ValueError(f"n must be a count, got {n!r}")
     if n == 1:
         return f"{n} {word}"
     if plural is None:
@@ -209,6 +216,7 @@ def key_values(text: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in _top_level_items(text):
         key, sep, value = item.partition("=")
+        key = key.strip()
         if not sep or not key:
             hint = " (a list in brackets: k=[1,0.5])" if "=" not in item and out else ""
             raise argparse.ArgumentTypeError(f"expected key=value items{hint}, got {item!r}")

@@ -365,7 +365,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         config = load_config(args.resume)
         out = args.resume
         _warn_ignored_on_resume(args, config)
-        recorded = json.loads((Path(out) / "run.json").read_text()).get("processes", 1)
+        from swarm.nodes.run import recorded_processes
+
+        recorded = recorded_processes(out) or 1
         if args.processes is not None and args.processes != recorded:
             print(
                 f"swarm run: ignored: --processes {args.processes} (the run has {recorded}: "
@@ -383,34 +385,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _refuse_existing_run(out)
     from swarm.nodes.run import check_processes
 
-    args.processes = check_processes(1 if args.processes is None else args.processes, config)
-    if args.processes > 1 and (args.user is not None or args.zenoh_config is not None):
-        raise ValueError(
-            "--processes > 1 starts the other robot processes without credentials: with "
-            "--user or --zenoh-config, start them yourself (`swarm robots`, one --user each)"
-        )
+    args.processes = check_processes(
+        1 if args.processes is None else args.processes,
+        config,
+        credentials=args.user is not None or args.zenoh_config is not None,
+    )
     created = not Path(out).exists()
     stop = _stop_on_signals()
     from swarm.nodes.observe import RunObserver
+    from swarm.nodes.run import RunDirLock
     from swarm.viz import blueprint, open_from_cli
 
     scenario = config.scenario_obj
-    viz = open_from_cli(
-        args.rerun, out, new_session=args.resume is not None, default_blueprint=blueprint(scenario)
-    )
-    on_step = None
-    if viz.enabled:
-        viz.log_arena(scenario)
-        on_step = RunObserver(viz)
-    try:
-        summary = _run(config, out, args, stop, on_step)
-    except ConnectionError:
-        viz.close()
-        if created:  # nothing ran: leave no empty run directory behind
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    finally:
-        viz.close()
+    with RunDirLock(out):  # before the recording: a directory in use gets no file of ours
+        viz = open_from_cli(
+            args.rerun,
+            out,
+            new_session=args.resume is not None,
+            default_blueprint=blueprint(scenario),
+        )
+        on_step = None
+        if viz.enabled:
+            viz.log_arena(scenario)
+            on_step = RunObserver(viz)
+        try:
+            summary = _run(config, out, args, stop, on_step)
+        except ConnectionError:
+            viz.close()
+            if created:  # nothing ran: leave no empty run directory behind
+                shutil.rmtree(out, ignore_errors=True)
+            raise
+        finally:
+            viz.close()
     if (Path(out) / "metrics.csv").exists():
         from swarm.plots import plot_runs
 
@@ -551,6 +557,7 @@ def _run(config, out, args: argparse.Namespace, stop, on_step):
         stop=stop,
         on_step=on_step,
         processes=args.processes,
+        lock=False,  # `_cmd_run` holds it
     )
 
 

@@ -31,7 +31,7 @@ from typing import Any  # noqa: E402
 
 from swarm.cli_args import positive_int  # noqa: E402
 from swarm.cli_args import seed as seed_type  # noqa: E402
-from swarm.nodes.run import RunConfig, run_swarm  # noqa: E402
+from swarm.nodes.run import RunConfig, check_processes, run_swarm  # noqa: E402
 
 __all__ = ["bench_processes", "main"]
 
@@ -54,7 +54,17 @@ def make_run_config(robots: int = 4, queries: int = 6, seed: int = 0) -> RunConf
 def bench_processes(
     config: RunConfig, processes: int = 2, rounds: int = 3, timeout_s: float = 600.0
 ) -> dict[str, Any]:
-    """Alternated runs of ``config`` with 1 and ``processes`` robot processes (module doc)."""
+    """Alternated runs of ``config`` with 1 and ``processes`` robot processes (module doc).
+
+    Raises:
+        ValueError: ``processes`` below 2 (nothing to compare) or above the robots, before any
+            run.
+    """
+    if isinstance(processes, bool) or not isinstance(processes, int) or processes < 2:
+        raise ValueError(
+            f"processes must be an integer >= 2 (1 is the baseline), got {processes!r}"
+        )
+    check_processes(processes, config)
     walls: dict[int, list[float]] = {1: [], processes: []}
     done: dict[int, list[bool]] = {1: [], processes: []}
     with tempfile.TemporaryDirectory() as tmp:

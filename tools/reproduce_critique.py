@@ -417,9 +417,21 @@ if __name__ == "__main__":
         help="predicted (the authors') or joint",
     )
     p.add_argument("--flip", type=nonnegative_float, default=d.flip, help="label flip prob.")
+
+    def label_noise(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a number in [0, 0.5), got {text!r}"
+            ) from None
+        if not 0.0 <= v < 0.5:
+            raise argparse.ArgumentTypeError(f"expected a number in [0, 0.5), got {v}")
+        return v
+
     p.add_argument(
         "--label-noise",
-        type=nonnegative_float,
+        type=label_noise,
         default=d.label_noise,
         help="the flip rate the learner assumes, in [0, 0.5)",
     )

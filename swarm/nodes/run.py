@@ -404,7 +404,7 @@ class RunDirLock:
         f = open(self.path, "a+")  # noqa: SIM115  (closed in __exit__)
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except BlockingIOError:  # held: any other error (e.g. no locks on NFS) is raised as is
             f.seek(0)
             holder = f.read().strip() or "?"
             f.close()
@@ -412,6 +412,9 @@ class RunDirLock:
                 f"{str(self.path.parent)!r} is in use by another process (pid {holder}): one "
                 "process per run directory (wait for it, or stop it, before resuming)"
             ) from None
+        except BaseException:
+            f.close()
+            raise
         f.seek(0)
         f.truncate()
         f.write(str(os.getpid()))
@@ -437,15 +440,42 @@ def shard_ids(ids: Sequence[str], processes: int) -> list[list[str]]:
     return out
 
 
-def check_processes(processes: object, config: RunConfig) -> int:
-    """``processes`` as a count of robot processes for ``config``'s robots (1 to one per robot)."""
+def check_processes(processes: object, config: RunConfig, credentials: bool = False) -> int:
+    """``processes`` as a count of robot processes for ``config``'s robots (1 to one per robot;
+    ``credentials``: the run authenticates, which only one process may do here)."""
     n = check_count("processes", processes, 1)
     if n > len(config.ids):
         raise ValueError(
             f"processes must be at most the run's {len(config.ids)} robots (one robot per "
             f"process at most), got {n}"
         )
+    if n > 1 and credentials:
+        raise ValueError(
+            "processes > 1 starts the other robot processes without credentials: with a user "
+            "or a Zenoh config file, start them yourself (`swarm robots`, one --user each)"
+        )
     return n
+
+
+def recorded_processes(run_dir: str | Path) -> int | None:
+    """The robot processes an existing run directory was run with (``run.json``; 1 for a run
+    from before the option; None without a ``run.json``).
+
+    Raises:
+        ValueError: a ``run.json`` that is not a run's JSON object, or whose ``processes`` is
+            not a positive integer.
+    """
+    path = Path(run_dir) / "run.json"
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not the JSON a run writes: {err}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} must hold a JSON object, got {type(data).__name__}")
+    n = data.get("processes", 1)
+    return check_count(f"{path}'s processes", n, 1)
 
 
 def shard_dir(out: str | Path, k: int) -> Path:
@@ -466,12 +496,12 @@ class _Shard:
         self.k, self.ids, self.dir = k, ids, shard_dir(out, k)
         self._seen: dict[str, int] = {}  # the last metrics row `new_metrics` gave, per robot
         self.dir.mkdir(parents=True, exist_ok=True)
-        record = self.dir / "run.json"
-        if not record.exists():  # a resumed run's shards keep theirs
-            shard = {**config.to_json(), "robots": len(ids), "robot_ids": ids, "teachers": []}
-            record.write_text(
-                json.dumps({"config": shard, "plugins": loaded_plugins(), "shard_of": str(out)})
-            )
+        # the run's configuration, written again at a resume: the shard runs what this
+        # process runs (a resume with a larger budget continues every robot to it)
+        shard = {**config.to_json(), "robots": len(ids), "robot_ids": ids, "teachers": []}
+        (self.dir / "run.json").write_text(
+            json.dumps({"config": shard, "plugins": loaded_plugins(), "shard_of": str(out)})
+        )
         plugins = [a for m in loaded_plugins() for a in ("--plugin", m)]
         cmd = [sys.executable, "-m", "swarm.cli", *plugins, "robots", "--connect", endpoint]
         self._log = open(self.dir / "log.txt", "a")  # noqa: SIM115  (closed in wait)
@@ -715,6 +745,7 @@ def run_swarm(
     stop: threading.Event | None = None,
     on_step: Callable[[RobotHost, StepReport], Any] | None = None,
     processes: int = 1,
+    lock: bool = True,
 ) -> RunSummary:
     """Run a swarm over Zenoh until every robot has ``config.queries`` answers (module doc).
 
@@ -741,6 +772,8 @@ def run_swarm(
             s: the Rerun observer's learning curves cover every robot, its arena view this
             process's); the progress line's utilities are this process's robots'. Not with
             credentials (each process would need a user of its own).
+        lock: hold the run directory's `RunDirLock` for the run (False: the caller holds it,
+            e.g. `swarm run`, which takes it before it opens the recording there).
 
     Returns:
         The summary; ``metrics.csv`` and ``run.json`` are written in ``out`` even when the run
@@ -749,15 +782,12 @@ def run_swarm(
 
     if listen is not None and connect is not None:
         raise ValueError("give either listen (host the hub) or connect (join a hub), not both")
-    processes = check_processes(processes, config)
-    if processes > 1 and (user is not None or zenoh_config_file is not None):
-        raise ValueError(
-            "processes > 1 runs the other robot processes without credentials: with a user or "
-            "a Zenoh config file, start them yourself (`swarm robots`, one --user each)"
-        )
+    processes = check_processes(
+        processes, config, credentials=user is not None or zenoh_config_file is not None
+    )
     shards = shard_ids(config.ids, processes)
     out = Path(out)
-    with RunDirLock(out):
+    with RunDirLock(out) if lock else contextlib.nullcontext():
         return _run_swarm_locked(
             config,
             out,
@@ -797,17 +827,12 @@ def _run_swarm_locked(
     from protocol.config import session_config
     from protocol.zenoh_bus import ZenohBus
 
-    prior = out / "run.json"
-    if prior.is_file():  # a resume: the robots are in the archives of the processes it had
-        try:
-            recorded = json.loads(prior.read_text()).get("processes", 1)
-        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-            recorded = None
-        if recorded is not None and recorded != processes:
-            raise ValueError(
-                f"{str(out)!r} was run with processes={recorded}; its robots' archives are where "
-                f"those processes left them: resume it with processes={recorded}, got {processes}"
-            )
+    recorded = recorded_processes(out)  # a resume: the robots are where its processes left them
+    if recorded is not None and recorded != processes:
+        raise ValueError(
+            f"{str(out)!r} was run with processes={recorded}; its robots' archives are where "
+            f"those processes left them: resume it with processes={recorded}, got {processes}"
+        )
     out.mkdir(parents=True, exist_ok=True)
     (out / "run.json").write_text(
         json.dumps(

@@ -509,7 +509,13 @@ class ArchiveStore:
                     "a deploy decision must have a positive integer query, boolean considered "
                     f"and deployed, and string reason and direction, got {dict(zip(DECISION_FIELDS, vals, strict=True))!r}"
                 )
-            nums = [None if math.isnan(x := float(v)) else x for v in floats]
+            try:
+                nums = [None if math.isnan(x := float(v)) else x for v in floats]
+            except (TypeError, ValueError):
+                raise ValueError(
+                    "a deploy decision's step, lower_bound, baseline and ess must be numbers "
+                    f"(nan for none), got {floats!r}"
+                ) from None
             decision_rows.append(
                 (robot, query, int(considered), int(deployed), *nums, reason, direction, now)
             )

@@ -521,7 +521,6 @@ class SafeDeployment:
             return
         numbers = [n for n, _, _ in switches]
         n, _query, theta = switches[-1]
-        self._switch_queries = [int(q) for _, q, _ in switches]
         arr = np.asarray(theta, dtype=np.float64)
         finite = bool(np.all(np.isfinite(arr)))
         if arr.shape != self.deployed_.shape or not finite:
@@ -533,6 +532,7 @@ class SafeDeployment:
             raise ValueError(f"stored deployments must be numbered 1, 2, ..., got {numbers[:10]}")
         self.deployed_ = arr.copy()
         self.n_switches_ = len(switches)
+        self._switch_queries = [int(q) for _, q, _ in switches]
 
     def restore_records(self, records: Sequence[Mapping[str, Any]]) -> None:
         """Continue from stored decisions (`ArchiveStore.deploy_decisions`: dicts of the
@@ -568,15 +568,16 @@ class SafeDeployment:
             raise ValueError(
                 f"stored deploy decisions {odd[:10]} deployed without being considered"
             )
-        switched = sum(r.deployed for r in restored)
         # an archive written before decisions were stored has older switches without any:
-        # only those made since the first stored decision must be recorded
-        since = sum(q >= restored[0].query for q in self._switch_queries)
+        # the switches made since the first stored decision must be its deployed records
+        switched = sorted(r.query for r in restored if r.deployed)
+        since = sorted(q for q in self._switch_queries if q >= restored[0].query)
         if switched != since:
-            older = self.n_switches_ - since
+            older = self.n_switches_ - len(since)
             raise ValueError(
                 f"the stored deploy decisions (from answer {restored[0].query} on) record "
-                f"{switched} switches, the stored deployments {since} since then"
+                f"{len(switched)} switches after answers {switched[:10]}, the stored deployments "
+                f"{len(since)} since then, after answers {since[:10]}"
                 + (f" ({older} older ones without decisions)" if older else "")
             )
         self.records_ = restored

@@ -632,4 +632,8 @@ def test_an_out_directory_that_cannot_be_made_is_named_before_any_work(tmp_path,
     from swarm.cli_args import check_out_dir
 
     assert check_out_dir(tmp_path / "a" / "b" / "c") == tmp_path / "a" / "b" / "c"
+    assert check_out_dir(tmp_path / "a" / "b" / "..")  # normalized: "a"
+    # nor does a chain that fails partway (a name too long for the file system)
+    with pytest.raises(ValueError, match="that can be created"):
+        check_out_dir(tmp_path / "x" / "y" / ("z" * 300))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

@@ -1217,7 +1217,8 @@ def test_a_deploying_robot_stores_its_certified_switches_and_resumes_them(tmp_pa
         for rows, why in (
             (
                 unswitched,
-                f"record {dep.n_switches_ - 1} switches, the stored deployments {dep.n_switches_} since",
+                f"record {dep.n_switches_ - 1} switches after answers .*, the stored "
+                f"deployments {dep.n_switches_} since then",
             ),
             ([log[1], log[0], *log[2:]], "must have increasing queries, got \\[2, 1,"),
             ([{k: v for k, v in d.items() if k != "ess"} for d in log], r"lacks \['ess'\]"),

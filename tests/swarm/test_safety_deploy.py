@@ -341,8 +341,11 @@ def test_an_archive_with_switches_from_before_its_decisions_resumes_again_and_ag
     again.restore_switches(switches)
     with pytest.raises(
         ValueError,
-        match=r"from answer 6 on\) record 0 switches, the stored deployments 1 since then "
-        r"\(2 older ones without decisions\)",
+        match=r"from answer 6 on\) record 0 switches after answers \[\], the stored deployments "
+        r"1 since then, after answers \[7\] \(2 older ones without decisions\)",
     ):
         again.restore_records([rec(6), rec(7), rec(8)])
+    # as is one whose switch sits on another answer than the stored one
+    with pytest.raises(ValueError, match=r"after answers \[8\], .* after answers \[7\]"):
+        again.restore_records([rec(6), rec(7), rec(8, deployed=True)])
     assert again.n_decisions_ == 0 and again.records_ == []  # nothing of a refused log is kept

@@ -361,3 +361,16 @@ def test_deploy_decisions_round_trip_with_their_switch_in_one_transaction(tmp_pa
         }
         assert store.deploy_decisions("r2")[0]["lower_bound"] == -math.inf
         assert [q for _, q, _ in store.deployments("r1")] == [2]
+
+
+def test_the_stored_decision_columns_are_the_deploy_records_fields(tmp_path):
+    from dataclasses import fields
+
+    from swarm.nodes.store import DECISION_FIELDS
+    from swarm.safety.deploy import DeployRecord
+
+    assert DECISION_FIELDS == tuple(f.name for f in fields(DeployRecord))
+    with ArchiveStore(tmp_path / "a.sqlite") as store:
+        with pytest.raises(ValueError, match=r"must be numbers \(nan for none\), got \[None"):
+            store.add_deploy_log([], [("r1", _decision(1, step=None))])
+        assert store.deploy_decisions("r1") == []

@@ -595,7 +595,22 @@ def test_a_run_directory_in_use_by_another_process_is_refused(tmp_path, capsys):
     with RunDirLock(tmp_path / "run"):  # as a run still running would hold it
         with pytest.raises(ValueError, match=re.escape(held)):
             run_swarm(config, tmp_path / "run", progress=None)
-        assert main(["run", "--resume", str(tmp_path / "run"), "--rerun", "none"]) == 2
+        before = sorted(p.name for p in (tmp_path / "run").iterdir())
+        assert main(["run", "--resume", str(tmp_path / "run")]) == 2  # default: a recording
         assert held in capsys.readouterr().err
+        assert sorted(p.name for p in (tmp_path / "run").iterdir()) == before  # no file added
     # released with the process's hold: the resume goes ahead
     assert run_swarm(config, tmp_path / "run", progress=None).done
+
+
+@pytest.mark.timeout(120)
+def test_a_two_process_run_resumed_with_a_larger_budget_continues_every_robot(tmp_path):
+    d = tmp_path / "run"
+    config = RunConfig(teachers=["oracle"], **{**TINY, "queries": 2})
+    assert run_swarm(config, d, progress=None, processes=2).done
+    more = RunConfig(teachers=["oracle"], **{**TINY, "queries": 3})
+    summary = run_swarm(more, d, progress=None, processes=2)
+    assert summary.done and summary.answers == {"r0": 3, "r1": 3, "r2": 3}
+    # a processes value the run was not made with is refused, naming both
+    with pytest.raises(ValueError, match="was run with processes=2; .* processes=2, got 3"):
+        run_swarm(more, d, progress=None, processes=3)

@@ -44,3 +44,11 @@ def test_the_default_swarm_is_make_runs():
         "sigma0": 0.3,
     }
     assert c.teachers == ["expert", "competent", "novice"]
+
+
+def test_a_comparison_that_cannot_be_made_is_refused_before_any_run():
+    config = tool.make_run_config(robots=2)
+    with pytest.raises(ValueError, match="processes must be an integer >= 2 .* got 1"):
+        tool.bench_processes(config, processes=1)
+    with pytest.raises(ValueError, match="at most the run's 2 robots"):
+        tool.bench_processes(config, processes=3)
