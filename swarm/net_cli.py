@@ -677,9 +677,9 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     bus = _open(args)
     store = None
     host = None
-    lock = RunDirLock(out)
+    stack = contextlib.ExitStack()
     try:
-        lock.__enter__()  # one process per run directory
+        stack.enter_context(RunDirLock(out))  # one process per run directory
         if record is not None:
             out.mkdir(parents=True, exist_ok=True)
             (out / "run.json").write_text(json.dumps(record, indent=2))
@@ -706,7 +706,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         bus.close()
         if store is not None:
             store.close()
-        lock.__exit__()
+        stack.close()  # the lock, last
 
 
 # ---------------------------------------------------------------------- status

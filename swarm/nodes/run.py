@@ -53,7 +53,7 @@ from swarm.learners.base import check_descriptor_for
 from swarm.learners.harness import LEARNERS, make_learner, make_teacher
 from swarm.learners.problem import PolicySearchProblem, check_descriptor
 from swarm.nodes.robot import LearnerBrain, RobotHost, RobotNode, StepReport
-from swarm.nodes.store import DECISION_FIELDS, ArchiveStore
+from swarm.nodes.store import DECISION_FIELDS, ArchiveStore, peek_answers, peek_metrics
 from swarm.plots import REQUIRED_COLUMNS, write_metrics_csv
 from swarm.plugins import PLUGINS_ENV, loaded_plugins, missing_plugins
 from teachers.node import TeacherPool
@@ -517,46 +517,17 @@ class _Shard:
             raise
 
     def answers(self) -> dict[str, int]:
-        """Answers per robot in the shard's archive so far (read-only; 0 before it exists)."""
-        import sqlite3
-
-        out = dict.fromkeys(self.ids, 0)
-        path = self.dir / "archive.sqlite"
-        if not path.exists():
-            return out
-        try:
-            con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)
-            try:
-                q = "SELECT robot, COUNT(*) FROM events WHERE kind = 'answer' GROUP BY robot"
-                out.update({str(r): int(n) for r, n in con.execute(q)})
-            finally:
-                con.close()
-        except sqlite3.Error:  # not yet created, or busy
-            pass
-        return out
+        """Answers per robot in the shard's archive so far (0 before it has any)."""
+        return {**dict.fromkeys(self.ids, 0), **peek_answers(self.dir / "archive.sqlite")}
 
     def new_metrics(self) -> list[dict[str, Any]]:
-        """The metrics rows the shard stored since the last call (read-only; in query order
-        per robot; [] while its archive is not there or busy)."""
-        import sqlite3
-
-        path = self.dir / "archive.sqlite"
-        if not path.exists():
-            return []
-        seen = self._seen
-        try:
-            con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)
-            try:
-                q = "SELECT robot, query, row FROM metrics ORDER BY robot, query"
-                fresh = [(r, n, row) for r, n, row in con.execute(q) if n > seen.get(r, 0)]
-            finally:
-                con.close()
-        except sqlite3.Error:
-            return []
+        """The metrics rows the shard stored since the last call, in query order per robot."""
         out = []
-        for robot, n, row in fresh:
-            seen[robot] = max(seen.get(robot, 0), int(n))
-            out.append(json.loads(row))
+        for rid in self.ids:
+            rows = peek_metrics(self.dir / "archive.sqlite", rid, self._seen.get(rid, 0))
+            if rows:
+                self._seen[rid] = int(rows[-1]["query"])
+                out.extend(rows)
         return out
 
     def ask_to_stop(self) -> None:

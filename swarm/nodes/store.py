@@ -54,7 +54,15 @@ from typing import Any, Final
 import msgspec
 import numpy as np
 
-__all__ = ["DECISION_FIELDS", "ArchiveStore", "StoredEvent", "answer_event", "metrics_json"]
+__all__ = [
+    "DECISION_FIELDS",
+    "ArchiveStore",
+    "StoredEvent",
+    "answer_event",
+    "metrics_json",
+    "peek_answers",
+    "peek_metrics",
+]
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS incarnations (
@@ -689,6 +697,35 @@ _JSON_ENCODER: Final = msgspec.json.Encoder()
 _NAN: Final = msgspec.Raw(b"NaN")
 _POS_INF: Final = msgspec.Raw(b"Infinity")
 _NEG_INF: Final = msgspec.Raw(b"-Infinity")
+
+
+def _peek(path: str | Path, sql: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+    """Rows of ``sql`` on the archive at ``path``, opened read-only beside the process writing
+    it ([] while the file or its tables are not there yet, or it is busy)."""
+    if not Path(path).exists():
+        return []
+    try:
+        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)
+        try:
+            return con.execute(sql, args).fetchall()
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return []
+
+
+def peek_answers(path: str | Path) -> dict[str, int]:
+    """Answers per robot stored so far in the archive at ``path``, read without opening it as a
+    store (another process may be writing it; {} while there is none)."""
+    q = "SELECT robot, COUNT(*) FROM events WHERE kind = 'answer' GROUP BY robot"
+    return {str(r): int(n) for r, n in _peek(path, q)}
+
+
+def peek_metrics(path: str | Path, robot: str, after: int = 0) -> list[dict[str, Any]]:
+    """``robot``'s metrics rows after its ``after``-th answer in the archive at ``path``, in
+    query order, read as `peek_answers` reads."""
+    q = "SELECT row FROM metrics WHERE robot = ? AND query > ? ORDER BY query"
+    return [json.loads(row) for (row,) in _peek(path, q, (robot, int(after)))]
 
 
 def metrics_json(row: dict[str, Any]) -> str:
